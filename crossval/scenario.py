@@ -240,6 +240,55 @@ class Drop:
         return math.sqrt(2.0 * self.gravity * self.height)
 
 
+#: what moves the main body: the drop onto the cushion, or a shock-machine pulse prescribed on the main body
+EXCITATION_KINDS = ("drop", "half-sine")
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """The main body's motion: ``drop`` (default: it falls onto the cushion at v0 = sqrt(2 g H)) or ``half-sine``
+    (a shock machine: its acceleration is prescribed, the cushion and the drop height are not used).
+
+    The half-sine is a deceleration pulse of ``peak`` [m/s^2] lasting ``duration`` [s] from t = 0: ``y1_tt = -peak
+    sin(pi t / T)`` for 0 <= t <= T and 0 after (downward positive, as ``main_acc``). The main body arrives moving down
+    at the pulse's velocity change ``dv = 2 peak T / pi`` and is at rest after it (a programmer that does not
+    rebound); the beam starts undeformed and at rest relative to the main body, weightless (the table falls freely
+    before it strikes the programmer, as the package does before it strikes the floor).
+    """
+
+    kind: str = "drop"
+    peak: float = 0.0  #: half-sine peak acceleration [m/s^2]
+    duration: float = 0.0  #: half-sine duration [s]
+
+    @property
+    def prescribed(self) -> bool:
+        """True when the main body's motion is prescribed (no cushion, no drop)."""
+        return self.kind != "drop"
+
+    @property
+    def velocity_change(self) -> float:
+        """The pulse's velocity change ``2 peak T / pi`` [m/s] (0 for a drop: it is the drop's own)."""
+        return 2.0 * self.peak * self.duration / math.pi if self.prescribed else 0.0
+
+    def acceleration(self, t):
+        """``y1_tt(t)`` of the pulse [m/s^2], downward positive (negative while it decelerates the body)."""
+        t = np.asarray(t, dtype=float)
+        inside = (t >= 0.0) & (t <= self.duration)
+        return np.where(inside, -self.peak * np.sin(np.pi * np.clip(t, 0.0, self.duration) / self.duration), 0.0)
+
+    def velocity(self, t):
+        """``y1_t(t)`` [m/s]: ``dv`` at t = 0, falling to 0 at the pulse's end."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        return self.velocity_change - self.peak * self.duration / np.pi * (1.0 - np.cos(np.pi * t / self.duration))
+
+    def displacement(self, t):
+        """``y1(t)`` [m] from 0 at t = 0; constant after the pulse."""
+        t = np.asarray(t, dtype=float)
+        inside = np.clip(t, 0.0, self.duration)
+        w = np.pi / self.duration
+        return self.velocity_change * inside - self.peak / w * (inside - np.sin(w * inside) / w)
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str  #: short identifier (the file stem)
@@ -248,6 +297,7 @@ class Scenario:
     beam: Beam
     drop: Drop
     coupling: str = "two-way"  #: "two-way" (paper eq. 35) or "one-way" (paper eq. 36)
+    excitation: Excitation = field(default_factory=Excitation)  #: drop (default) or a prescribed pulse
     description: str = ""  #: one line for the report
     group: str = ""  #: report section the scenario belongs to (e.g. "tip-mass sweep")
     engines: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  #: per-engine settings
@@ -266,8 +316,20 @@ class Scenario:
         """Settings given for ``engine`` in the scenario file (may be empty)."""
         return dict(self.engines.get(engine, {}))
 
+    @property
+    def one_way(self) -> bool:
+        """The main body moves as if alone: paper eq. 36, or a prescribed pulse (the beam cannot push back on it)."""
+        return self.coupling == "one-way" or self.excitation.prescribed
 
-_SECTIONS = {"main_body": MainBody, "cushion": Cushion, "beam": Beam, "drop": Drop}
+    @property
+    def initial_velocity(self) -> float:
+        """The main body's velocity at t = 0 [m/s], downward: v0 of the drop, or the pulse's velocity change."""
+        return self.excitation.velocity_change if self.excitation.prescribed else self.drop.impact_velocity
+
+
+_SECTIONS = {"main_body": MainBody, "cushion": Cushion, "beam": Beam, "drop": Drop, "excitation": Excitation}
+#: sections that may be left out (all their keys have defaults)
+_OPTIONAL_SECTIONS = {"excitation"}
 _TOP_KEYS = {"coupling", "description", "group", "name"}
 _FREE_TABLES = {"engines", "tolerances", "uncertain"}
 _POSITIVE = {
@@ -276,7 +338,8 @@ _POSITIVE = {
     "drop.height", "drop.gravity", "drop.duration",
 }
 _NON_NEGATIVE = {"cushion.e", "beam.tip_mass", "cushion.damping", "beam.damping_ratio", "beam.radius",
-                 "beam.outer_radius", "beam.inner_radius", "beam.width", "beam.height"}
+                 "beam.outer_radius", "beam.inner_radius", "beam.width", "beam.height", "excitation.peak",
+                 "excitation.duration"}
 #: the dimensions each section needs (> 0)
 _SECTION_KEYS = {"circle": ("radius",), "tube": ("outer_radius", "inner_radius"), "rectangle": ("width", "height")}
 
@@ -332,7 +395,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
             raise ScenarioError(f"unknown key '{key}'{_suggest(key)}")
     sections = {}
     for section, cls in _SECTIONS.items():
-        table = data.get(section)
+        table = data.get(section, {} if section in _OPTIONAL_SECTIONS else None)
         if table is None:
             missing = sorted(_required(cls))
             raise ScenarioError(f"missing section [{section}] (needs {', '.join(f'{section}.{m}' for m in missing)})")
@@ -366,6 +429,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
     if beam.damping_ratio >= 1:
         raise ScenarioError(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
                             "(use a fraction below 1, e.g. 0.02 for 2 %)")
+    _check_excitation(sections["excitation"], sections["drop"])
     coupling = _coerce("coupling", data.get("coupling", "two-way"), "str")
     if coupling not in COUPLING_MODES:
         raise ScenarioError(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")
@@ -397,6 +461,26 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         source=source,
         **sections,
     )
+
+
+def _check_excitation(excitation: Excitation, drop: Drop) -> None:
+    if excitation.kind not in EXCITATION_KINDS:
+        raise ScenarioError(f"excitation.kind: must be one of {', '.join(EXCITATION_KINDS)}, got {excitation.kind!r}")
+    if not excitation.prescribed:
+        if excitation.peak or excitation.duration:
+            raise ScenarioError("excitation.peak: a drop's shock comes from its cushion; set excitation.kind = "
+                                "\"half-sine\" to prescribe a pulse, or remove excitation.peak/duration")
+        return
+    for key in ("peak", "duration"):
+        if getattr(excitation, key) <= 0:
+            raise ScenarioError(f"excitation.{key}: a {excitation.kind} pulse needs excitation.{key} > 0 "
+                                f"(got {getattr(excitation, key)!r})")
+    if excitation.duration > drop.duration:
+        raise ScenarioError(f"excitation.duration: the pulse ({excitation.duration:g} s) is longer than the window "
+                            f"drop.duration = {drop.duration:g} s; lengthen drop.duration")
+    if drop.gravity_during_impact:
+        raise ScenarioError("drop.gravity_during_impact: a prescribed pulse is the main body's whole acceleration "
+                            "(the beam is weightless, as in free fall); set it to false")
 
 
 #: keys computed at load time, never written by a user

@@ -127,8 +127,11 @@ def check_representable(scenario) -> None:
         raise ScenarioError(f"scenario: its frequencies cannot be computed ({exc}); check beam.* and cushion.*") \
             from None
     amplitude = main["amplitude_m"]
-    force = scenario.cushion.k0 * amplitude + scenario.cushion.e * amplitude**3
-    acceleration = force / scenario.main_body.mass
+    if scenario.excitation.prescribed:
+        acceleration, cause = scenario.excitation.peak, "excitation.peak"
+    else:
+        force = scenario.cushion.k0 * amplitude + scenario.cushion.e * amplitude**3
+        acceleration, cause = force / scenario.main_body.mass, "drop.height"
     # quasi-static tip deflection under the peak deceleration: tip mass (L^3 / 3EI) plus the beam's own weight
     # (L^4 / 8EI per unit length)
     stiffness = beam.bending_stiffness
@@ -144,6 +147,6 @@ def check_representable(scenario) -> None:
             raise ScenarioError(f"scenario: the {what} is {value!r} (overflow or degenerate input); check "
                                 "drop.height, cushion.*, beam.* and main_body.mass")
     if deflection > MAX_DEFLECTION_RATIO * beam.length:
-        raise ScenarioError(f"drop.height: the quasi-static tip deflection estimate {deflection:.3g} m is "
+        raise ScenarioError(f"{cause}: the quasi-static tip deflection estimate {deflection:.3g} m is "
                             f"{deflection / beam.length:.3g} times the beam length {beam.length:g} m: no beam model "
-                            "represents that; lower drop.height or stiffen the beam")
+                            f"represents that; lower {cause} or stiffen the beam")

@@ -37,6 +37,29 @@ KINEMATICS = ("linear", "large-rotation")
 ONE_WAY_MASS_FACTOR = 1e4
 
 
+def main_body_factor(scenario: Scenario) -> float:
+    """Scale on a simulator's main-body mass and cushion law: 1 (two-way) or ``ONE_WAY_MASS_FACTOR`` (one-way, and
+    a prescribed pulse, which is the one-way main body driven by a known force)."""
+    return ONE_WAY_MASS_FACTOR if scenario.one_way else 1.0
+
+
+def pulse_push(scenario: Scenario):
+    """``F(t)``, the upward push on a simulator's main body that makes it follow a prescribed pulse, in the sense of
+    a cushion force (``m y1_tt = -F``): ``A sin(pi t / T)`` on the pulse, 0 after.  ``A`` is the main body's whole
+    inertia, the scaled main body plus the beam and tip mass it carries, times the peak: the rigid motion is then
+    the pulse exactly and only the beam's elastic reaction is left over, ~1e-7 of it through the scaled main body
+    (as for one-way coupling)."""
+    beam, excitation = scenario.beam, scenario.excitation
+    amplitude = (main_body_factor(scenario) * scenario.main_body.mass + beam.beam_mass + beam.tip_mass) * excitation.peak
+    duration = excitation.duration
+
+    def push(t: float) -> float:
+        return amplitude * math.sin(math.pi * t / duration) if 0.0 <= t <= duration else 0.0
+
+    push.amplitude = amplitude
+    return push
+
+
 @dataclass(frozen=True)
 class RunPlan:
     """What a run will cost, estimated from the settings before it starts (checked against :data:`LIMITS`)."""
@@ -57,6 +80,9 @@ LIMITS = {"steps": 2e7, "memory_bytes": 4 * 2**30}
 MIN_SAMPLES = 100
 #: the step must resolve the beam's first period by this many steps, or no beam peak means anything
 MIN_STEPS_PER_BEAM_PERIOD = 20
+#: and a prescribed pulse's duration by this many: an explicit engine samples the pulse's force at each step's
+#: start, so at 20 steps its impulse is off by ~(pi / 20)^2 / 12 = 0.2 % (and a pulse inside one step is lost)
+MIN_STEPS_PER_PULSE = 20
 
 
 def set_limits(steps: float | None = None, memory_bytes: float | None = None) -> None:
@@ -73,8 +99,8 @@ def set_limits(steps: float | None = None, memory_bytes: float | None = None) ->
 
 def check_plan(engine: str, plan: RunPlan, scenario: Scenario, step_key: str) -> None:
     """Refuse (SettingsError, one line naming the setting, the estimate and the limit) a run that cannot finish,
-    cannot fit, or cannot mean anything: too many steps, too much memory, a step longer than a beam period / 20,
-    fewer than :data:`MIN_SAMPLES` samples in the window."""
+    cannot fit, or cannot mean anything: too many steps, too much memory, a step longer than a beam period / 20
+    or a prescribed pulse / 20, fewer than :data:`MIN_SAMPLES` samples in the window."""
     from ..reference.modes import analytic_frequencies
 
     duration = scenario.drop.duration
@@ -90,6 +116,11 @@ def check_plan(engine: str, plan: RunPlan, scenario: Scenario, step_key: str) ->
         raise SettingsError(f"{engine}.{step_key}: {plan.step_s:.3g} s does not resolve the first beam period "
                             f"({period:.3g} s) by {MIN_STEPS_PER_BEAM_PERIOD} steps; use <= "
                             f"{period / MIN_STEPS_PER_BEAM_PERIOD:.2g} s")
+    pulse = scenario.excitation
+    if pulse.prescribed and plan.step_s > pulse.duration / MIN_STEPS_PER_PULSE:
+        raise SettingsError(f"{engine}.{step_key}: {plan.step_s:.3g} s does not resolve the {pulse.duration:.3g} s "
+                            f"pulse (excitation.duration) by {MIN_STEPS_PER_PULSE} steps; use <= "
+                            f"{pulse.duration / MIN_STEPS_PER_PULSE:.2g} s or a longer pulse")
     if duration / plan.sample_s < MIN_SAMPLES:
         raise SettingsError(f"{engine}: {duration / plan.sample_s:.0f} output samples in the {duration:g} s window "
                             f"(sample spacing {plan.sample_s:.3g} s); at least {MIN_SAMPLES} are needed for a peak: "

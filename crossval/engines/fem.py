@@ -16,6 +16,11 @@ from .base import Capabilities, Engine, RunPlan, Setting
 #: the measured study of tests/test_fem.py (peaks within 0.01 % of a 96-element, dt/4 run on every scenario)
 STEPS_PER_BEAM_PERIOD = 500
 STEPS_PER_MAIN_PERIOD = 5000
+#: a prescribed pulse (``excitation.kind``) is resolved by this many steps over its duration instead: its force is
+#: known and smooth, linear over a step in the modal integrator. Measured (scenario shock_half_sine, pulses of 0.3,
+#: 3 and 20 ms, against a T/20000-step, 32-element run): the step's share of the peak errors is < 2.1e-5 at
+#: T / 200, below 16 elements' spatial error of short pulses (1.0e-4 at 0.3 ms)
+STEPS_PER_PULSE = 200
 #: the in-house solvers' matrices are dense and a step is a dense matrix-vector product: 500 elements (a 1000^2
 #: system) take ~10 s a drop; 2000 took 211 s (measured). The peaks converge to 1e-6 by ~100 (tests/test_fem.py)
 MAX_NODES = 500
@@ -23,8 +28,11 @@ MAX_NODES = 500
 
 def auto_time_step(scenario, per_beam_period: int = STEPS_PER_BEAM_PERIOD,
                    per_main_period: int = STEPS_PER_MAIN_PERIOD) -> float:
-    """A step resolving the first beam period and the main-body period (1.0e-5 s at the baseline)."""
+    """A step resolving the first beam period and the main-body period (1.0e-5 s at the baseline), or a prescribed
+    pulse's duration by ``STEPS_PER_PULSE``."""
     f1 = modal.analytic_frequencies(scenario.beam, 1)[0]
+    if scenario.excitation.prescribed:
+        return min(1.0 / (f1 * per_beam_period), scenario.excitation.duration / STEPS_PER_PULSE)
     f_main = modal.main_body_frequencies(scenario)["exact_hz"]
     return min(1.0 / (f1 * per_beam_period), 1.0 / (f_main * per_main_period))
 

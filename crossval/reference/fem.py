@@ -51,7 +51,7 @@ def coupled_system(scenario, n_elements: int) -> CoupledSystem:
     mass[1:, 1:] = mass_full[free, free]
     mass[1:, 0] = rigid[free]
     stiffness[1:, 1:] = stiff_full[free, free]
-    if scenario.coupling == "two-way":
+    if not scenario.one_way:
         mass[0, 0] = scenario.main_body.mass + translation_vector(n_elements) @ rigid
         mass[0, 1:] = rigid[free]
     else:
@@ -179,12 +179,15 @@ def solve_fem(scenario, n_elements: int, dt: float, integrator: str = "modal", p
         step = _newmark_stepper(system, h, gravity)
 
     velocity = np.zeros(n)
-    velocity[0] = scenario.drop.impact_velocity  # every point at v0: y1_t = v0, w_t = 0
+    velocity[0] = scenario.initial_velocity  # every point at v0 (or the pulse's dv): y1_t = v0, w_t = 0
     state = step.initial_state(velocity)
     forces = np.zeros(n_steps + 1)
     # contact starts undeformed, moving in at v0: the right limit of the force is c v0 (a viscous cushion pushes at
     # once; the first-order hold of the first step starts from it, else the impulse is smeared, a first-order error)
     forces[0] = scenario.cushion.damping * scenario.drop.impact_velocity
+    excitation = scenario.excitation
+    if excitation.prescribed:  # base excitation: the one-way main body driven by the known F = -m1 y1_tt(t)
+        forces = -system.mass[0, 0] * excitation.acceleration(np.arange(n_steps + 1) * h)
     history = np.empty((n_steps + 1, state.size))
     history[0] = state
     solve = cushion_solver(scenario.cushion)
@@ -199,7 +202,12 @@ def solve_fem(scenario, n_elements: int, dt: float, integrator: str = "modal", p
     z = np.zeros(m + 2)
     z[:m], z[m], z[m + 1] = state, forces[0], 1.0
     y_prev = y_now = 0.0
-    if scenario.cushion.is_cubic and scenario.cushion.damping == 0.0:
+    if excitation.prescribed:
+        for k in range(1, n_steps + 1):
+            z[:m] = (extended @ z)[:m] - forces[k] * new_force
+            z[m] = forces[k]
+            history[k] = z[:m]
+    elif scenario.cushion.is_cubic and scenario.cushion.damping == 0.0:
         for k in range(1, n_steps + 1):  # the paper's law: a scalar Newton in closed form, the hot path
             predicted = extended @ z
             y_guess = 2.0 * y_now - y_prev
@@ -428,6 +436,9 @@ BATCH_CHANNELS = ("main_disp", "main_acc", "tip_rel_disp", "tip_rel_acc", "root_
 def batch_supported(scenario) -> str:
     """Why ``scenario`` cannot be batched (then :func:`solve_fem_batch` runs it alone), or "" if it can."""
     cushion, beam = scenario.cushion, scenario.beam
+    excitation = getattr(scenario, "excitation", None)
+    if excitation is not None and excitation.prescribed:
+        return "a prescribed pulse"
     if not getattr(cushion, "is_cubic", True):
         return "a measured cushion curve"
     if getattr(cushion, "damping", 0.0) != 0.0:
@@ -456,7 +467,7 @@ def _modal_decomposition(system: CoupledSystem):
 
 
 def _system_key(scenario, n_elements: int):
-    return (scenario.beam, float(scenario.main_body.mass), scenario.coupling, n_elements)
+    return (scenario.beam, float(scenario.main_body.mass), scenario.one_way, n_elements)
 
 
 @dataclass(frozen=True)

@@ -146,6 +146,9 @@ JACOBIAN_CONTRACTION = 0.5
 DEFAULT_ELEMENTS = 16
 STEPS_PER_BEAM_PERIOD = 1000
 STEPS_PER_MAIN_PERIOD = 10000
+#: a prescribed pulse is resolved by this many steps over its duration (twice fem's STEPS_PER_PULSE, as for the
+#: periods above)
+STEPS_PER_PULSE = 400
 
 _NODE_DOFS = 4  #: per node (x, y, x', y'), node-major
 _CLAMPED = 4  #: node 0 is held entirely: position (0, 0) and slope (1, 0)
@@ -469,7 +472,7 @@ def drop_model(scenario, n_elements: int) -> DropModel:
     mass[1:, 1:] = mass_full[free, free]
     mass[1:, 0] = rigid[free]
     stiffness[1:, 1:] = k_full[free, free]
-    if scenario.coupling == "two-way":
+    if not scenario.one_way:
         mass[0, 0] = scenario.main_body.mass + translation @ rigid
         mass[0, 1:] = rigid[free]
     else:
@@ -616,12 +619,19 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
     weights = np.where(np.arange(m - 1) % 4 < 2, 1.0 / scenario.beam.length, 1.0)
     weights = np.concatenate([[1.0 / scenario.beam.length], weights])
     tiny = np.finfo(float).tiny
+    # a prescribed pulse: the one-way main body driven by the known force m1 y1_tt(t_k) in place of the cushion
+    excitation = scenario.excitation
+    drive = mass[0, 0] * excitation.acceleration(np.arange(n_steps + 1) * h) if excitation.prescribed else None
+    k = 0  # the step being solved (read by the load functions)
 
     def load(q: np.ndarray) -> np.ndarray:  # the paper's law, no damping: the hot path
         y1 = float(q[0])
         u_full[_CLAMPED:] = q[1:]
         p = np.empty(m)
-        p[0] = 0.0 if (unilateral and y1 <= 0.0) else -(k_lin + k_cub * y1 * y1) * y1
+        if drive is not None:
+            p[0] = drive[k]
+        else:
+            p[0] = 0.0 if (unilateral and y1 <= 0.0) else -(k_lin + k_cub * y1 * y1) * y1
         np.subtract(k0_free @ q[1:], free_force(), out=p[1:])
         return p
 
@@ -638,7 +648,9 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
         else:
             np.subtract(k0_free @ q[1:], free_force(), out=p[1:])
         y1 = float(q[0])
-        if unilateral and y1 <= 0.0:
+        if drive is not None:
+            p[0] = drive[k]
+        elif unilateral and y1 <= 0.0:
             p[0] = 0.0
         else:  # y1_t = v* - (d y1_t / dF) F, exactly: the cushion force solves a linear equation
             v_star = float(v_pred[0] + y1_rate_load @ p[1:] - offset_rate[0] @ p_old[1:])
@@ -647,7 +659,7 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
         return p
 
     def cushion_stiffness(y1: float) -> float:
-        if unilateral and y1 <= 0.0:
+        if drive is not None or (unilateral and y1 <= 0.0):
             return 0.0
         if cubic:
             return (k_lin + 3.0 * k_cub * y1 * y1) / softening
@@ -668,7 +680,7 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
     q_hist[0] = 0.0
     q = q_hist[0]
     velocity = np.zeros(m)
-    velocity[0] = scenario.drop.impact_velocity  # every point at v0: y1_t = v0, relative rates zero
+    velocity[0] = scenario.initial_velocity  # every point at v0 (or the pulse's dv): relative rates zero
     states[0, :m] = 0.0
     states[0, m:2 * m] = np.linalg.solve(step.vecs, velocity)
     if general:
@@ -676,8 +688,9 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
         # contact begins at t = 0 with y1 = 0 moving in at v0: a viscous cushion pushes c v0 at once (the force
         # jumps there). The first-order hold of the first step starts from that right limit: taking F(0) = 0
         # would smear the jump over the step, a first-order error in the impulse
-        states[0, 2 * m] = -max(float(law.elastic(0.0)) + viscous * velocity[0], 0.0) if unilateral else -(
-            float(law.elastic(0.0)) + viscous * velocity[0])
+        if drive is None:
+            states[0, 2 * m] = -max(float(law.elastic(0.0)) + viscous * velocity[0], 0.0) if unilateral else -(
+                float(law.elastic(0.0)) + viscous * velocity[0])
     else:
         states[0, 2 * m:] = load(q)
     p_now = p_prev = p_prev2 = states[0, 2 * m:]
@@ -723,7 +736,7 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
         p_prev2, p_prev, p_now = p_prev, p_now, state[2 * m:]
     if stats is not None:
         stats.update(steps=n_steps, evaluations=n_eval, refreshes=n_refresh, unresolved=step.n_unresolved)
-    if not cubic:
+    if not cubic and drive is None:
         cushion.force(np.maximum(q_hist[:, 0], 0.0))  # beyond the measured curve: CushionRangeError
     # rates of the coordinates: the carried modal rates plus those of the quasi-static offsets
     p_hist = states[:, 2 * m:]
@@ -804,7 +817,10 @@ def default_elements(scenario) -> int:
 
 def auto_time_step(scenario, per_beam_period: int = STEPS_PER_BEAM_PERIOD,
                    per_main_period: int = STEPS_PER_MAIN_PERIOD) -> float:
-    """Default step: resolves the first beam period and the main-body (Duffing) period (measured)."""
+    """Default step: resolves the first beam period and the main-body (Duffing) period (measured), or a prescribed
+    pulse's duration by ``STEPS_PER_PULSE``."""
     f1 = modal.analytic_frequencies(scenario.beam, 1)[0]
+    if scenario.excitation.prescribed:
+        return min(1.0 / (f1 * per_beam_period), scenario.excitation.duration / STEPS_PER_PULSE)
     f_main = modal.main_body_frequencies(scenario)["exact_hz"]
     return min(1.0 / (f1 * per_beam_period), 1.0 / (f_main * per_main_period))

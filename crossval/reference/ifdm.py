@@ -173,7 +173,7 @@ def solve_ifdm(scenario: Scenario, n_segments: int = DEFAULT_SEGMENTS, dt: float
         _lower_banded((1.0 + damping_tau) * stiffness + np.diag(mass_tau2), 2), lower=True))
     # w^{k+1} = w_free + (y1_tt^{k+1} - g) unit_response: the response to the base acceleration is solved once
     unit_response = -dpbtrs(factor, mass, lower=1)[0]
-    two_way = scenario.coupling == "two-way"
+    two_way = not scenario.one_way
     # eq. 35 with the root shear from the momentum balance; eq. 36 has the main body alone
     m_total = scenario.main_body.mass + (beam.beam_mass + beam.tip_mass if two_way else 0.0)
     # dP / dy1_tt^{k+1} (negative: the beam's relative acceleration opposes the base's)
@@ -191,15 +191,22 @@ def solve_ifdm(scenario: Scenario, n_segments: int = DEFAULT_SEGMENTS, dt: float
     kept = np.arange(0, n_steps + 1, profile_every)
     prof_disp, prof_acc = np.zeros((kept.size, n_segments + 1)), np.zeros((kept.size, n_segments + 1))
 
-    y, v = 0.0, drop.impact_velocity
-    a = accel(y, v, 0.0)  # g - c v0 / m: the cushion is undeformed at contact and the beam too, so w_tt(0) = 0
+    excitation = scenario.excitation
+    if excitation.prescribed:  # base excitation: the main body's motion is the pulse itself, no Runge-Kutta
+        main_disp[:], main_acc[:] = excitation.displacement(time), excitation.acceleration(time)
+        main_vel = excitation.velocity(time)
+    y, v = 0.0, scenario.initial_velocity
+    a = main_acc[0] if excitation.prescribed else accel(y, v, 0.0)  # g - c v0 / m: the cushion is undeformed at contact and the beam too, so w_tt(0) = 0
     w = np.zeros(n_segments)
     w_prev = np.zeros(n_segments)  # w_t(0) = 0 and w_tt(0) = 0: w^{-1} = w^0 to O(tau^3)
     p = p_prev = 0.0
     main_disp[0], main_acc[0], tip_disp[0], tip_acc[0], root_disp[0] = y, a, 0.0, 0.0, 0.0
     row = 1
     for k in range(1, n_steps + 1):
-        y, v = rk_step(y, v, tau, accel, a, p, p - p_prev)
+        if excitation.prescribed:
+            y, v = main_disp[k], main_vel[k]
+        else:
+            y, v = rk_step(y, v, tau, accel, a, p, p - p_prev)
         inertia_free = 2.0 * w - w_prev  # w^{k+1} if the step carried no force
         rhs = mass_tau2 * inertia_free + (damping_tau * (stiffness @ w) if damping_tau else 0.0)
         w_free = dpbtrs(factor, rhs, lower=1)[0]
@@ -210,7 +217,7 @@ def solve_ifdm(scenario: Scenario, n_segments: int = DEFAULT_SEGMENTS, dt: float
             a = gravity - (force(y, v) + p_free) / m_coupled
             p = p_free + (a - gravity) * inertia_gain
         else:
-            a = accel(y, v, 0.0)
+            a = main_acc[k] if excitation.prescribed else accel(y, v, 0.0)
         w_prev, w = w, w_free + (a - gravity) * unit_response
         main_disp[k], main_acc[k], root_disp[k] = y, a, w[0]
         # w_tt^{k+1} straight from the scheme's time difference, not from two absolute accelerations

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -73,10 +74,101 @@ def duffing_frequency_harmonic_balance(mass: float, k0: float, e: float, velocit
 
 
 def main_body_frequencies(scenario) -> dict[str, float]:
-    """Main-component frequency [Hz] for the drop energy: exact and harmonic balance (Table 2)."""
+    """Main-component frequency [Hz] for the drop energy: exact and harmonic balance (Table 2).
+
+    A prescribed pulse (``excitation.kind`` not ``drop``) has no cushion frequency: its own, ``1 / (2 T)`` (the
+    half-sine is half a period), is what the steps must resolve; the amplitude is the body's travel over it.
+    """
+    excitation = getattr(scenario, "excitation", None)
+    if excitation is not None and excitation.prescribed:
+        frequency = 0.5 / excitation.duration
+        return {"exact_hz": frequency, "harmonic_balance_hz": frequency,
+                "amplitude_m": float(excitation.displacement(excitation.duration))}
     args = (scenario.main_body.mass, scenario.cushion.k0, scenario.cushion.e, scenario.drop.impact_velocity)
     return {
         "exact_hz": 1.0 / duffing_period_exact(*args),
         "harmonic_balance_hz": duffing_frequency_harmonic_balance(*args),
         "amplitude_m": duffing_amplitude(*args),
     }
+
+
+# ============================================================================ analytic modes and base pulses
+def analytic_modes(beam, count: int = 8, points: int = 256) -> dict[str, np.ndarray]:
+    """The first ``count`` exact modes of the clamped-free beam with tip mass (see :func:`_analytic_modes`)."""
+    return {key: np.array(value) for key, value in _analytic_modes(beam, count, points).items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _analytic_modes(beam, count: int, points: int) -> dict[str, tuple]:
+    """The first ``count`` exact modes of the clamped-free beam with tip mass, for base excitation.
+
+    Mode ``i``: ``phi(x) = cosh bx/L - cos bx/L - s (sinh bx/L - sin bx/L)``, ``s = (cosh b + cos b) / (sinh b +
+    sin b)`` (zero moment at the tip; the tip mass's shear condition is the frequency equation), evaluated in the
+    form ``((1 - s) e^{bx/L} + (1 + s) e^{-bx/L}) / 2`` so high modes do not cancel.  Returned per mode: ``omega``
+    [rad/s]; ``gain = Gamma / M`` with ``Gamma = int rho A phi dx + m2 phi(L)`` and ``M = int rho A phi^2 dx + m2
+    phi(L)^2`` (a base acceleration ``a`` drives ``q'' + omega^2 q = -gain a``); ``tip = phi(L)``; ``root_curvature
+    = phi''(0) = 2 b^2 / L^2``.
+    """
+    hz = analytic_frequencies(beam, count)
+    omega = 2 * math.pi * hz
+    length = beam.length
+    b = np.sqrt(omega * length**2 / math.sqrt(beam.bending_stiffness / beam.mass_per_length))
+    xi, weights = np.polynomial.legendre.leggauss(points)
+    xi, weights = 0.5 * (xi + 1.0), 0.5 * weights
+    xi = np.append(xi, 1.0)  # the last column is the tip
+    bx = np.outer(b, xi)
+    s = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
+    # 1 - s = (sin b - cos b - e^-b) / (sinh b + sin b); times e^{b xi}, scaled by e^-b to stay finite
+    denominator = 0.5 * (1.0 - np.exp(-2.0 * b)) + np.sin(b) * np.exp(-b)
+    growing = ((np.sin(b) - np.cos(b) - np.exp(-b)) / denominator)[:, None] * np.exp(bx - b[:, None])
+    shape = 0.5 * (growing + (1.0 + s)[:, None] * np.exp(-bx)) - np.cos(bx) + s[:, None] * np.sin(bx)
+    line = beam.mass_per_length * length
+    tip = shape[:, -1]
+    participation = line * shape[:, :-1] @ weights + beam.tip_mass * tip
+    modal_mass = line * shape[:, :-1] ** 2 @ weights + beam.tip_mass * tip**2
+    return {"omega": tuple(omega), "gain": tuple(participation / modal_mass), "tip": tuple(tip),
+            "root_curvature": tuple(2.0 * b**2 / length**2)}
+
+
+def half_sine_mode_response(omega: float, peak: float, duration: float, t) -> tuple[np.ndarray, np.ndarray]:
+    """Closed form of ``q'' + omega^2 q = peak sin(pi t / T)`` on ``[0, T]`` (0 after), from rest: ``(q, q')``.
+
+    On the pulse ``q = peak (sin W t - (W / omega) sin omega t) / (omega^2 - W^2)`` with ``W = pi / T`` (at
+    resonance its limit ``peak (sin omega t - omega t cos omega t) / (2 omega^2)``); after it, the free vibration
+    from ``q(T), q'(T)``.
+    """
+    t = np.asarray(t, dtype=float)
+    big = math.pi / duration
+
+    def on_pulse(tau):
+        if abs(omega - big) <= 1e-9 * omega:
+            q = peak * (np.sin(omega * tau) - omega * tau * np.cos(omega * tau)) / (2 * omega**2)
+            rate = peak * tau * np.sin(omega * tau) / 2
+        else:
+            scale = peak / (omega**2 - big**2)
+            q = scale * (np.sin(big * tau) - big / omega * np.sin(omega * tau))
+            rate = scale * big * (np.cos(big * tau) - np.cos(omega * tau))
+        return q, rate
+
+    inside = np.clip(t, 0.0, duration)
+    q, rate = on_pulse(inside)
+    q_end, rate_end = on_pulse(np.float64(duration))
+    after = np.maximum(t - duration, 0.0)
+    late = t > duration
+    q = np.where(late, q_end * np.cos(omega * after) + rate_end / omega * np.sin(omega * after), q)
+    rate = np.where(late, -q_end * omega * np.sin(omega * after) + rate_end * np.cos(omega * after), rate)
+    return q, rate
+
+
+def half_sine_base_response(beam, peak: float, duration: float, t, count: int = 8) -> dict[str, np.ndarray]:
+    """Undamped response of the cantilever to the half-sine base deceleration ``y1_tt = -peak sin(pi t / T)``
+    (crossval's ``excitation.kind = "half-sine"``) by the superposition of ``count`` exact modes, each in closed
+    form (:func:`half_sine_mode_response`): ``tip_rel_disp`` and ``root_stress`` (``-E c w''(0)``) histories."""
+    modes = analytic_modes(beam, count)
+    tip = np.zeros(np.shape(t))
+    curvature = np.zeros(np.shape(t))
+    for omega, gain, at_tip, at_root in zip(modes["omega"], modes["gain"], modes["tip"], modes["root_curvature"]):
+        q, _ = half_sine_mode_response(omega, gain * peak, duration, t)
+        tip += at_tip * q
+        curvature += at_root * q
+    return {"tip_rel_disp": tip, "root_stress": -beam.youngs_modulus * beam.fibre_distance * curvature}
