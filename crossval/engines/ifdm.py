@@ -14,16 +14,17 @@ from ..errors import SettingsError
 from ..metrics import Tolerance
 from ..reference import modes as modal
 from .base import Capabilities, Engine, RunPlan, Setting
-from .fem import check_mesh, history
+from .fem import STEPS_PER_PULSE, check_mesh, history
 
 #: amplitude decay rate omega1^2 dt / 2 [1/s] of the first beam mode under the fully implicit step that "auto"
 #: holds fixed; 3.78 /s gives dt = 5e-6 s at the baseline
 IFDM_DAMPING_RATE = 3.78
-#: bounds of the automatic step: above 5e-6 s the first-order time error of the quasi-static response grows even
-#: where mode 1 is slow (measured: 4.9 % on tip_rel_disp at 7.7e-5 s for a 0.15 m beam); below 2.5e-7 s a drop
-#: would need more than 2e5 steps
+#: bound of the automatic step: above 5e-6 s the first-order time error of the quasi-static response grows even
+#: where mode 1 is slow (measured: 4.9 % on tip_rel_disp at 7.7e-5 s for a 0.15 m beam). Both numbers are per unit
+#: of the impact's time (:func:`ifdm_time_step`). No lower bound: the former 2.5e-7 s (a cost guard, 2e5 steps of a
+#: 0.05 s window) tripled the damping of a 100x stiffer beam (tip_rel_acc 18 % low); the run plan's step limit
+#: (--max-steps) guards the cost and names the setting
 IFDM_MAX_STEP = 5e-6
-IFDM_MIN_STEP = 2.5e-7
 #: the automatic step resolves the main-body (Duffing) period by at least this many steps: RK4 on y1 then errs by
 #: ~(2 pi / 2000)^4 ~ 1e-10 per period, nothing beside the beam's first-order damping error
 STEPS_PER_MAIN_PERIOD = 2000
@@ -39,11 +40,22 @@ TOLERANCE_MARGIN = 1.25
 
 
 def ifdm_time_step(scenario) -> float:
-    """IFDM step for a fixed numerical damping of mode 1, bounded by the main-body period and cost."""
+    """IFDM step for a fixed numerical damping of mode 1 over the impact, bounded by the main-body period.
+
+    The rate [1/s] and the bound [s] were measured on the shipped drops, whose impacts last 34-64 ms: they are
+    per unit of the impact's time (``scaling.time_unit``: 1 over the shipped drops' main-body periods, the period
+    over the span's edge outside), so the damping accumulated until the peaks is the measured one at any scale
+    (a fixed 3.78 /s is 100x too strict for a 1 mm replica's 0.6 ms impact, 1e6 steps, and 100x too loose for a
+    10 m one's 6 s impact)."""
+    from .scaling import time_unit
+
     omega1 = 2 * math.pi * modal.analytic_frequencies(scenario.beam, 1)[0]
-    f_main = modal.main_body_frequencies(scenario)["exact_hz"]
-    step = min(2 * IFDM_DAMPING_RATE / omega1**2, IFDM_MAX_STEP, 1.0 / (f_main * STEPS_PER_MAIN_PERIOD))
-    return max(IFDM_MIN_STEP, step)
+    unit = time_unit(scenario)
+    if scenario.excitation.prescribed:  # no Runge-Kutta main body: the pulse is resolved as fem resolves it
+        main = scenario.excitation.duration / STEPS_PER_PULSE
+    else:
+        main = 1.0 / (modal.main_body_frequencies(scenario)["exact_hz"] * STEPS_PER_MAIN_PERIOD)
+    return min(2 * IFDM_DAMPING_RATE / (unit * omega1**2), IFDM_MAX_STEP * unit, main)
 
 
 class IfdmEngine(Engine):

@@ -55,7 +55,7 @@ from ...metrics import Tolerance
 from ...reference.fem import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
-from ..base import ONE_WAY_MASS_FACTOR, Capabilities, Setting
+from ..base import Capabilities, Setting, main_body_factor
 from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range,
                      check_finite, exudyn, node_channels, quiet)
 
@@ -117,11 +117,11 @@ class ExudynEngine(ExudynBase):
     BENCH_TARGET_S = 0.3
 
     def cost(self, scenario: Scenario, settings: dict) -> float:
-        return scenario.drop.duration / settings["step"] * 4 * (settings["n_elements"] + 1)
+        return scenario.drop.duration / self.time_step(scenario, settings) * 4 * (settings["n_elements"] + 1)
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         duration = scenario.drop.duration
-        n_steps = max(1, round(duration / settings["step"]))
+        n_steps = max(1, round(duration / self.time_step(scenario, settings)))
         step = duration / n_steps
         model, kind = _build(scenario, settings)
         self.solve(model.mbs, settings, duration, n_steps, scenario)
@@ -169,7 +169,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     from exudyn.itemInterface import Cable2D, MassPoint2D, SensorBody, SensorNode, SensorObject
 
     beam, drop = scenario.beam, scenario.drop
-    factor = ONE_WAY_MASS_FACTOR if scenario.coupling == "one-way" else 1.0
+    factor = main_body_factor(scenario)
     beta = rayleigh_beta(beam)
     gravity = [0.0, drop.gravity if drop.gravity_during_impact else 0.0, 0.0]
     system = exudyn.SystemContainer()
@@ -189,7 +189,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     root, tip = nodes[0], nodes[-1]
     slope_clamp = line["constraintObjects"][CLAMP.index(SLOPE_Y)]
     for node in nodes:  # the helper leaves them at rest
-        mbs.SetNodeParameter(node, "initialVelocities", [0.0, drop.impact_velocity, 0.0, 0.0])
+        mbs.SetNodeParameter(node, "initialVelocities", [0.0, scenario.initial_velocity, 0.0, 0.0])
     # point masses on the existing beam nodes (mbs.CreateMassPoint would add a node of its own)
     masses = [mbs.AddObject(MassPoint2D(nodeNumber=root, mass=scenario.main_body.mass * factor))]
     if beam.tip_mass > 0:

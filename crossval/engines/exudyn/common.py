@@ -20,7 +20,7 @@ from contextlib import contextmanager
 
 from ...errors import EngineFailure, SettingsError
 from ...scenario import Scenario
-from ..base import Engine, Setting
+from ..base import Engine, Setting, pulse_push
 
 try:
     import exudyn
@@ -37,7 +37,8 @@ SOLVERS = {
 IMPLICIT_SOLVERS = ("generalized-alpha", "trapezoidal-index2")
 #: the settings :class:`ExudynBase` checks, the same in every Exudyn engine
 SOLVER_SETTINGS = {
-    "step": Setting(5e-6, "time step [s], rounded to whole steps over the window; output at every step"),
+    "step": Setting("auto", "time step [s], rounded to whole steps over the window; output at every step; auto: "
+                    "5e-6 s, held in mode-2 phase error outside the shipped drops' span (auto_step)"),
     "solver": Setting("generalized-alpha", "generalized-alpha | trapezoidal-index2 (explicit ones refused)",
                       choices=tuple(SOLVERS)),
     "spectral_radius": Setting(1.0, "generalized-alpha rho_inf in (0, 1]; 1 = no numerical damping"),
@@ -45,6 +46,25 @@ SOLVER_SETTINGS = {
 #: coarsest accepted step, as a fraction of the first beam period: generalized-alpha's period error is
 #: (omega h)^2 / 12, 8 % at 20 steps per period: coarser than that, no peak of this drop means anything
 MIN_STEPS_PER_BEAM_PERIOD = 20
+#: the step every Exudyn engine's defaults were measured at on the shipped drops (their module docstrings)
+MEASURED_STEP = 5e-6
+
+
+def auto_step(scenario: Scenario) -> float:
+    """``step = "auto"``: :data:`MEASURED_STEP` on every scenario whose mode-2 phase error over the impact and whose
+    main-body period lie in the shipped drops' span (bit for bit: the measured defaults), else the step that holds
+    them at the nearest shipped drop's (``crossval.engines.scaling.held_phase_step``): the docstrings' measured
+    cause of the step error is mode 2's phase. Not a number tuned on the paper's drop: 5e-6 s does not resolve a
+    1 mm replica's 51 us first period, wastes 1e6 steps on a 10 m one's 5 s window, and lets mode 2 of a beam 100x
+    stiffer than the paper's drift by 31 cycles over its impact."""
+    from ..scaling import held_phase_step
+
+    return held_phase_step(MEASURED_STEP, scenario)
+
+
+def step_of(scenario: Scenario, settings: dict) -> float:
+    """The requested time step [s]: the ``step`` setting, or :func:`auto_step` for ``"auto"``."""
+    return auto_step(scenario) if settings["step"] == "auto" else settings["step"]
 
 
 class ExudynBase(Engine):
@@ -67,22 +87,26 @@ class ExudynBase(Engine):
                                 "generalized-alpha")
         if settings["spectral_radius"] > 1.0:
             raise SettingsError(f"{self.name}.spectral_radius: must be in (0, 1], got {settings['spectral_radius']}")
-        duration = scenario.drop.duration
-        if settings["step"] > duration:
-            raise SettingsError(f"{self.name}.step: {settings['step']:g} s exceeds the window ({duration:g} s)")
+        duration, step = scenario.drop.duration, step_of(scenario, settings)
+        if step > duration:
+            raise SettingsError(f"{self.name}.step: {step:g} s exceeds the window ({duration:g} s)")
         period = first_period_estimate(scenario)
-        if settings["step"] > period / MIN_STEPS_PER_BEAM_PERIOD:
-            raise SettingsError(f"{self.name}.step: {settings['step']:g} s does not resolve the first beam period "
+        if step > period / MIN_STEPS_PER_BEAM_PERIOD:
+            raise SettingsError(f"{self.name}.step: {step:g} s does not resolve the first beam period "
                                 f"({period * 1e3:.3g} ms); use <= {period / MIN_STEPS_PER_BEAM_PERIOD:.2g} s")
         super().validate(scenario, settings)  # the run plan against the step / memory limits
 
     STEP_SETTING = "step"
 
+    def time_step(self, scenario: Scenario, settings: dict) -> float:
+        """The requested step [s] (``step``, or :func:`auto_step` for ``"auto"``), before rounding to whole steps."""
+        return step_of(scenario, settings)
+
     def plan(self, scenario: Scenario, settings: dict):
         """Every step is stored (sensors at the step): ~5 sensors x 5 columns of float64 per step."""
         from ..base import RunPlan
 
-        step = settings["step"]
+        step = step_of(scenario, settings)
         steps = scenario.drop.duration / step
         unknowns = 4 * (settings.get("n_elements", settings.get("n_modes", 8)) + 1)
         return RunPlan(steps, unknowns, steps, (steps + 1) * 8 * 25, step, step)
@@ -94,14 +118,15 @@ class ExudynBase(Engine):
         the scenario's forces instead of being a number tuned on the paper's drop.
         """
         scale = tolerance_scale(scenario) if scenario is not None else 1.0
-        simulation = simulation_settings({**settings, "newton_tolerance": settings["newton_tolerance"] * scale},
-                                         duration, n_steps)
+        # the failure message quotes the tolerance Newton was held to (the scaled one), not the setting
+        used = {**settings, "newton_tolerance": settings["newton_tolerance"] * scale}
+        simulation = simulation_settings(used, duration, n_steps)
         solver_type = getattr(exudyn.DynamicSolverType, SOLVERS[settings["solver"]])
         with quiet() as log:
             try:
                 mbs.SolveDynamic(simulation, solverType=solver_type, showHints=False, showCausingItems=False)
             except Exception as exc:  # Exudyn raises SolverError (or RuntimeError) with its reason
-                failure = failure_message(self.name, exc, mbs, settings)
+                failure = failure_message(self.name, exc, mbs, used)
             else:
                 failure = ""
         if failure:
@@ -113,18 +138,29 @@ class ExudynBase(Engine):
 #: 100x the paper's E failed an absolute 1e-6)
 REFERENCE_AXIAL_STIFFNESS = 5.655e6
 REFERENCE_CUSHION_FORCE = 5.34e3
+#: the lowest force ratio of a shipped drop (large_deflection: 0.587, its cushion force): down to it the measured
+#: absolute tolerance is kept; below it the tolerance shrinks with the forces (a 1 mm replica's forces are 1e-4 of
+#: the paper's: 1e-6 N there is 2e-6 of its cushion force, 1e4 times looser than on the paper's drop)
+TOLERANCE_SCALE_SPAN = (0.58, 1.0)
 
 
 def tolerance_scale(scenario: Scenario) -> float:
-    """Factor (>= 1) on an absolute Newton tolerance: the scenario's axial stiffness and peak cushion force over
-    the paper's, whichever is larger; 1 for the paper's drop and anything softer or gentler."""
+    """Factor on an absolute Newton tolerance: the scenario's axial stiffness and peak cushion force over the
+    paper's, whichever is larger (the residual's round-off floor and its forces follow them), held at 1 over the
+    shipped drops' span :data:`TOLERANCE_SCALE_SPAN` (``crossval.engines.scaling.held``): 1 for the paper's drop,
+    the ratio above 1, the ratio / 0.58 below the softest shipped drop."""
+    from ..scaling import held
     from ...reference.modes import duffing_amplitude
 
     beam = scenario.beam
-    amplitude = duffing_amplitude(scenario.main_body.mass, scenario.cushion.k0, scenario.cushion.e,
-                                  scenario.drop.impact_velocity)
-    force = scenario.cushion.k0 * amplitude + scenario.cushion.e * amplitude**3
-    return max(1.0, beam.youngs_modulus * beam.area / REFERENCE_AXIAL_STIFFNESS, force / REFERENCE_CUSHION_FORCE)
+    if scenario.excitation.prescribed:
+        force = scenario.main_body.mass * scenario.excitation.peak
+    else:
+        amplitude = duffing_amplitude(scenario.main_body.mass, scenario.cushion.k0, scenario.cushion.e,
+                                      scenario.drop.impact_velocity)
+        force = scenario.cushion.k0 * amplitude + scenario.cushion.e * amplitude**3
+    ratio = max(beam.youngs_modulus * beam.area / REFERENCE_AXIAL_STIFFNESS, force / REFERENCE_CUSHION_FORCE)
+    return held(1.0, ratio, *TOLERANCE_SCALE_SPAN)
 
 
 def first_period_estimate(scenario: Scenario) -> float:
@@ -142,6 +178,13 @@ def cushion_law(mbs, item, scenario: Scenario, kind: str, factor: float):
     the run finishes; the engine then fails it by :func:`check_curve_range` (an exception cannot cross Exudyn's C++).
     """
     cushion = scenario.cushion
+    if scenario.excitation.prescribed:  # the known push that makes the main body follow the pulse
+        push = pulse_push(scenario)
+
+        def pulse(mbs, t, itemNumber, u, v, k, d, offset):
+            return push(t)
+
+        return pulse, "python"
     if kind == "symbolic" and hasattr(exudyn, "symbolic") and cushion.is_cubic and not cushion.damping:
         from exudyn.advancedUtilities import CreateSymbolicUserFunction
 
@@ -166,7 +209,7 @@ def check_curve_range(scenario: Scenario, main_disp) -> None:
     import numpy as np
 
     cushion = scenario.cushion
-    if not cushion.is_cubic and cushion.extrapolate != "linear":
+    if not cushion.is_cubic and cushion.extrapolate != "linear" and not scenario.excitation.prescribed:
         y = np.asarray(main_disp)
         deepest = float(y.max() if cushion.contact == "unilateral" else np.max(np.abs(y)))
         cushion.force(deepest)  # raises CushionRangeError naming the compression

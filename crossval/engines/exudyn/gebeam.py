@@ -79,7 +79,7 @@ from ...errors import SettingsError
 from ...metrics import Tolerance
 from ...result import TimeHistory
 from ...scenario import Scenario
-from ..base import ONE_WAY_MASS_FACTOR, Capabilities, Setting
+from ..base import Capabilities, Setting, main_body_factor
 from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
                      exudyn, node_channels, quiet, step_count)
 
@@ -220,11 +220,11 @@ class ExudynGebeamEngine(ExudynBase):
 
     def cost(self, scenario: Scenario, settings: dict) -> float:
         nodes = settings["n_elements"] * (ELEMENT_ORDERS[settings["element"]] - 1) + 1
-        return scenario.drop.duration / settings["step"] * 3 * nodes
+        return scenario.drop.duration / self.time_step(scenario, settings) * 3 * nodes
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         duration = scenario.drop.duration
-        n_steps, step = step_count(duration, settings["step"])
+        n_steps, step = step_count(duration, self.time_step(scenario, settings))
         model, kind = _build(scenario, settings)
         self.solve(model.mbs, settings, duration, n_steps, scenario)
         time, channels = _channels(scenario, settings, model)
@@ -264,7 +264,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     from exudyn.itemInterface import MassPoint2D, ObjectBeamGeometricallyExact2D, SensorBody, SensorNode, SensorObject
 
     beam, drop = scenario.beam, scenario.drop
-    factor = ONE_WAY_MASS_FACTOR if scenario.coupling == "one-way" else 1.0
+    factor = main_body_factor(scenario)
     gravity = [0.0, drop.gravity if drop.gravity_during_impact else 0.0, 0.0]
     system = exudyn.SystemContainer()
     mbs = system.AddSystem()
@@ -279,7 +279,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     root, tip = nodes[0], nodes[-1]
     clamp_rotation = line["constraintObjects"][CLAMP.index(THETA)]
     for node in nodes:  # the helper leaves them at rest
-        mbs.SetNodeParameter(node, "initialVelocities", [0.0, drop.impact_velocity, 0.0])
+        mbs.SetNodeParameter(node, "initialVelocities", [0.0, scenario.initial_velocity, 0.0])
     # the main body is a point mass on the root node; the tip mass one on the last node
     masses = [mbs.AddObject(MassPoint2D(nodeNumber=root, mass=scenario.main_body.mass * factor))]
     if beam.tip_mass > 0:

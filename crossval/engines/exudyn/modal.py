@@ -76,7 +76,7 @@ from ...metrics import Tolerance
 from ...reference.beam import assemble_beam, translation_vector
 from ...result import TimeHistory
 from ...scenario import Scenario
-from ..base import ONE_WAY_MASS_FACTOR, Capabilities, Setting
+from ..base import Capabilities, Setting, main_body_factor
 from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
                      exudyn, quiet, step_count)
 
@@ -212,11 +212,11 @@ class ExudynModalEngine(ExudynBase):
                                 f"Hermite elements have {2 * settings['fe_elements']}; raise fe_elements")
 
     def cost(self, scenario: Scenario, settings: dict) -> float:
-        return scenario.drop.duration / settings["step"] * (settings["n_modes"] + 7)
+        return scenario.drop.duration / self.time_step(scenario, settings) * (settings["n_modes"] + 7)
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         duration = scenario.drop.duration
-        n_steps, step = step_count(duration, settings["step"])
+        n_steps, step = step_count(duration, self.time_step(scenario, settings))
         model, kind = _build(scenario, settings)
         self.solve(model.mbs, settings, duration, n_steps, scenario)
         time, channels = _channels(scenario, settings, model)
@@ -255,7 +255,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
                                       SensorNode)
 
     drop = scenario.drop
-    factor = ONE_WAY_MASS_FACTOR if scenario.coupling == "one-way" else 1.0
+    factor = main_body_factor(scenario)
     gravity = [0.0, drop.gravity if drop.gravity_during_impact else 0.0, 0.0]
     basis = clamped_modes(scenario, settings["n_modes"], settings["fe_elements"])
     # the "mesh" Exudyn's FEM interface reduces: mass points on the beam axis, modes as y displacements
@@ -277,7 +277,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
         from ...reference.fem import rayleigh_beta
 
         added = cms.AddObjectFFRFreducedOrder(mbs, positionRef=[0.0, 0.0, 0.0],
-                                              initialVelocity=[0.0, drop.impact_velocity, 0.0],
+                                              initialVelocity=[0.0, scenario.initial_velocity, 0.0],
                                               stiffnessProportionalDamping=rayleigh_beta(scenario.beam))
     frame, modal, body = added["nRigidBody"], added["nGenericODE2"], added["oFFRFreducedOrder"]
     inertia = scenario.main_body.mass * factor * MAIN_BODY_SIZE**2 / 6.0

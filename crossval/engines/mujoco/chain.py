@@ -71,7 +71,7 @@ from ...scenario import Scenario
 from ..base import Capabilities, Setting
 from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
                      cushion_callback, time_steps,
-                     cushion_installed, main_body_factor, mujoco, python_callback)
+                     cushion_installed, main_body_factor, mujoco, pulse_force, python_callback)
 
 #: ``timestep = "auto"``: this fraction of the chain's explicit limit; halving or quartering the step moved the
 #: peaks by < 0.08 % (N = 10, all scenarios), the chain's spatial error dominates
@@ -203,7 +203,9 @@ def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
         target = AUTO_STEP_FRACTION * STABILITY_LIMIT["euler"] / (2 * math.pi * highest)
     else:
         target = float(settings["timestep"])
-    every = max(1, int(round(settings["sample_period"] / target)))
+    from .common import sample_period  # "auto": held in samples per period (common.sample_period)
+
+    every = max(1, int(round(sample_period(scenario, settings) / target)))
     intervals = max(1, math.ceil(scenario.drop.duration / (every * target) - 1e-9))
     return scenario.drop.duration / (intervals * every), every, intervals + 1
 
@@ -215,9 +217,7 @@ def stability_limit(scenario: Scenario, settings: dict) -> tuple[float, float, s
     the step) is explicit under every integrator, its tangent stiffness taken at the drop's peak compression.
     """
     beam = scenario.beam
-    total_mass = scenario.main_body.mass + (beam.beam_mass + beam.tip_mass if scenario.coupling == "two-way" else 0)
-    peak = duffing_amplitude(total_mass, scenario.cushion.k0, scenario.cushion.e, scenario.drop.impact_velocity)
-    candidates = [(math.sqrt(scenario.cushion.stiffness(peak) / total_mass) / (2 * math.pi), "cushion")]
+    candidates = [] if scenario.excitation.prescribed else [(cushion_frequency(scenario), "cushion")]
     if settings["integrator"] != "discrete":
         highest = _highest_frequency(beam, settings["links"], settings["rotary_inertia"],
                                      _calibration(scenario, settings))
@@ -225,6 +225,15 @@ def stability_limit(scenario: Scenario, settings: dict) -> tuple[float, float, s
     frequency, what = max(candidates)
     factor = STABILITY_LIMIT.get(settings["integrator"], STABILITY_LIMIT["euler"])
     return factor / (2 * math.pi * frequency), frequency, what
+
+
+def cushion_frequency(scenario: Scenario) -> float:
+    """The cushion's frequency [Hz] with its tangent stiffness at the drop's peak compression (an explicit force:
+    it bounds the step too)."""
+    beam = scenario.beam
+    total_mass = scenario.main_body.mass + (0.0 if scenario.one_way else beam.beam_mass + beam.tip_mass)
+    peak = duffing_amplitude(total_mass, scenario.cushion.k0, scenario.cushion.e, scenario.drop.impact_velocity)
+    return math.sqrt(scenario.cushion.stiffness(peak) / total_mass) / (2 * math.pi)
 
 
 def _calibration(scenario: Scenario, settings: dict) -> Calibration:
@@ -268,7 +277,7 @@ def drop_spec(scenario: Scenario, settings: dict | None = None, cushion: str = "
     spec.option.gravity = [0.0, 0.0, -drop.gravity if drop.gravity_during_impact else 0.0]
     add_cushion(spec, scenario, cushion)
     # qvel is in dof order: the slide is the tree's root, so it comes first
-    spec.add_key(name="impact", qvel=[drop.impact_velocity] + [0.0] * links)
+    spec.add_key(name="impact", qvel=[scenario.initial_velocity] + [0.0] * links)
     return spec
 
 
@@ -335,12 +344,17 @@ def _simulate(scenario: Scenario, settings: dict, model, engine: str = "mujoco")
     slide_qpos, slide_dof = slide.qposadr[0], slide.dofadr[0]
     hinge_qpos, hinge_dofs = [j.qposadr[0] for j in hinges], [j.dofadr[0] for j in hinges]
     tip_site, main_body, clamp = model.site("tip").id, model.body("main_body").id, model.joint("hinge0").dofadr[0]
+    # mujoco-native's prescribed pulse: the motor ``pulse`` whose ctrl is the pulse's force, set before every step
+    pulse = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "pulse")
+    drive = pulse_force(scenario) if pulse >= 0 else None
     raw = {"time": np.empty(n_samples), "y1": np.empty(n_samples), "y1_acc": np.empty(n_samples),
            "angle": np.empty((n_samples, len(hinges))), "rate": np.empty((n_samples, len(hinges))),
            "accel": np.empty((n_samples, len(hinges))), "tip": np.empty(n_samples),
            "clamp_torque": np.empty(n_samples)}
     with DivergenceWatch(data) as watch:
         for k in range(n_samples):
+            if drive is not None:
+                data.ctrl[pulse] = drive(data.time)
             mujoco.mj_forward(model, data)  # accelerations and spring forces of *this* state
             raw["time"][k] = data.time
             raw["y1"][k], raw["y1_acc"][k] = data.qpos[slide_qpos], data.qacc_smooth[slide_dof]
@@ -350,7 +364,12 @@ def _simulate(scenario: Scenario, settings: dict, model, engine: str = "mujoco")
             # the section's moment at the clamp: spring plus damper torque (Kelvin-Voigt beam damping)
             raw["clamp_torque"][k] = data.qfrc_spring[clamp] + data.qfrc_damper[clamp]
             if k + 1 < n_samples:
-                mujoco.mj_step(model, data, nstep=every)
+                if drive is None:
+                    mujoco.mj_step(model, data, nstep=every)
+                else:
+                    for _ in range(every):
+                        data.ctrl[pulse] = drive(data.time)
+                        mujoco.mj_step(model, data)
                 watch.check(engine, raw["time"][k])
     return raw
 
@@ -392,7 +411,8 @@ class MujocoEngine(MujocoBase):
                                          "recalibrate it away"),
         "integrator": Setting("euler", "MuJoCo integrator: " + " | ".join(INTEGRATORS), choices=tuple(INTEGRATORS)),
         "timestep": Setting("auto", "[s], or auto: 0.75 of the explicit stability limit"),
-        "sample_period": Setting(1e-5, "output sampling [s], rounded to whole steps"),
+        "sample_period": Setting("auto", "output sampling [s], rounded to whole steps; auto: 1e-5 s, held in "
+                                 "samples per period outside the shipped drops' periods"),
         "callback": Setting("fastest", "cushion callback: fastest (c if it builds, else python) | c | python",
                             choices=("fastest", "c", "python")),
     }
@@ -413,10 +433,26 @@ class MujocoEngine(MujocoBase):
         if mujoco is None:
             return
         from ..base import MIN_SAMPLES
+        from .common import sample_period
 
-        longest = scenario.drop.duration / MIN_SAMPLES
-        if settings["sample_period"] > longest:
-            raise SettingsError(f"{self.name}.sample_period: {settings['sample_period']:g} s leaves fewer than "
+        # MuJoCo refuses moving bodies lighter than its absolute floor mjMINVAL (1e-15, in the model's SI units): a
+        # link's inertia goes like rho A h^3 and its polar one like rho A h r^2, so a small enough beam cannot be a
+        # chain at all; refuse in one line, naming the largest link count that compiles (or the engine that can)
+        def lightest(links: int) -> float:
+            mass, principal = link_inertia(scenario.beam, links, settings["rotary_inertia"])
+            return min(mass, float(np.min(principal)))
+
+        floor = mujoco.mjMINVAL
+        if lightest(settings["links"]) < floor:
+            fits = [n for n in range(settings["links"] - 1, 1, -1) if lightest(n) >= floor]
+            fix = f"use links <= {fits[0]}" if fits else "no link count reaches it: use mujoco-flex (point-mass vertices)"
+            raise SettingsError(f"{self.name}.links: the lightest inertia of a link is "
+                                f"{lightest(settings['links']):.3g} (kg, kg m^2), below MuJoCo's absolute floor "
+                                f"mjMINVAL = {floor:g} on moving bodies in SI units (beam L = {scenario.beam.length:g} "
+                                f"m); {fix}")
+        longest, period = scenario.drop.duration / MIN_SAMPLES, sample_period(scenario, settings)
+        if period > longest:
+            raise SettingsError(f"{self.name}.sample_period: {period:g} s leaves fewer than "
                                 f"{MIN_SAMPLES} samples in the {scenario.drop.duration:g} s window; use <= {longest:.3g} s")
         auto = settings["timestep"] == "auto"
         requested = step_plan(scenario, settings)[0] if auto else settings["timestep"]

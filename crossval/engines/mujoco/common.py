@@ -29,7 +29,7 @@ import numpy as np
 
 from ...errors import EngineFailure, SettingsError, UnsupportedScenario
 from ...scenario import Scenario
-from ..base import ONE_WAY_MASS_FACTOR, Engine
+from ..base import Engine, main_body_factor, pulse_push
 
 try:
     import mujoco
@@ -59,13 +59,17 @@ class MujocoBase(Engine):
         return {**super().versions(), "mujoco": mujoco.__version__ if mujoco else "absent"}
 
 
-def main_body_factor(scenario: Scenario) -> float:
-    """Scale on the main body's mass and cushion law: 1 (two-way) or ``ONE_WAY_MASS_FACTOR`` (one-way)."""
-    return 1.0 if scenario.coupling == "two-way" else ONE_WAY_MASS_FACTOR
+def pulse_force(scenario: Scenario):
+    """The slide's generalized force of a prescribed pulse, ``-F(t)`` of :func:`crossval.engines.base.pulse_push`
+    (the slide's qpos is y1, so it gives ``y1_tt = -peak sin(pi t / T)``)."""
+    push = pulse_push(scenario)
+    return lambda t: -push(t)
 
 
-#: ``biasprm`` slots of the cushion actuator, read by the C callback
-BIAS_K0, BIAS_E, BIAS_UNILATERAL, BIAS_DAMPING, BIAS_CURVE, BIAS_CURVE_ID = range(6)
+#: ``biasprm`` slots of the cushion actuator, read by the C callback; with ``BIAS_PULSE`` set the actuator is the
+#: prescribed pulse instead (amplitude and duration in the next two slots)
+BIAS_K0, BIAS_E, BIAS_UNILATERAL, BIAS_DAMPING, BIAS_CURVE, BIAS_CURVE_ID, BIAS_PULSE, BIAS_AMPLITUDE, \
+    BIAS_DURATION = range(9)
 #: name of the numeric element holding a measured cushion curve (count, compressions, forces, PCHIP slopes)
 CURVE_NUMERIC = "cushion_curve"
 
@@ -92,18 +96,44 @@ def curve_numeric(scenario: Scenario) -> list[float]:
 CUSHION_KINDS = ("actuator", "native")
 #: lower end of the unilateral cushion tendon's dead band [m]: unreachable, so the band is (-inf, 0]
 DEAD_BAND_LOWER = -1e6
+#: the output sampling every MuJoCo engine's defaults were measured at on the shipped drops (500 samples per first
+#: beam period of the paper's beam, 5000 in its 0.05 s window)
+MEASURED_SAMPLE_PERIOD = 1e-5
+
+
+def sample_period(scenario: Scenario, settings: dict) -> float:
+    """The requested output sampling [s]: the ``sample_period`` setting, or for ``"auto"``
+    :data:`MEASURED_SAMPLE_PERIOD` held in samples per beam and main-body period outside the shipped drops' periods
+    (``crossval.engines.scaling.held_step``): 1e-5 s leaves a 1 mm replica's 0.5 ms window 50 samples."""
+    from ..scaling import held_step
+
+    value = settings["sample_period"]
+    return held_step(MEASURED_SAMPLE_PERIOD, scenario) if value == "auto" else float(value)
 
 
 def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "drop") -> None:
     """Add the cushion ``F(y1) = k0 y1 + e y1^3`` on the slide ``slide`` (qpos = y1) to ``spec``.
 
     ``actuator``: the actuator ``cushion`` with a user bias, ``biasprm = (k0, e, unilateral)``; it acts only while
-    the callback (:func:`cushion_callback`) is installed.  ``native``: MuJoCo's polynomial springs, no callback:
+    the callback (:func:`cushion_callback`) is installed; for a prescribed pulse (``excitation.kind``) it carries the
+    pulse instead (``BIAS_PULSE``), a function of time.  ``native``: MuJoCo's polynomial springs, no callback:
     MuJoCo's spring force is ``-x (k + p1 x + p2 x^2)``, so the coefficients ``(k0, 0, e)`` give ``-(k0 x + e x^3)``;
     bilateral on the slide itself (joint stiffness, ``x = y1``), unilateral on a fixed tendon ``cushion`` of length
     ``y1`` whose spring has the dead band ``springlength = (DEAD_BAND_LOWER, 0)``: ``x = y1`` for ``y1 > 0`` and
-    exactly 0 (no force) for ``y1 <= 0``.  Both scaled by :func:`main_body_factor` for one-way coupling.
+    exactly 0 (no force) for ``y1 <= 0``.  Both scaled by :func:`main_body_factor` for one-way coupling.  A
+    prescribed pulse under ``native`` is the motor actuator ``pulse`` on the slide, its ``ctrl`` set to
+    :func:`pulse_force` before every step (MuJoCo has no force that is a function of time without a callback).
     """
+    if scenario.excitation.prescribed:
+        if kind == "actuator":
+            bias = np.zeros(mujoco.mjNBIAS)
+            bias[[BIAS_PULSE, BIAS_AMPLITUDE, BIAS_DURATION]] = 1.0, pulse_push(scenario).amplitude, \
+                scenario.excitation.duration
+            spec.add_actuator(name="cushion", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                              gainprm=np.zeros(mujoco.mjNGAIN), biastype=mujoco.mjtBias.mjBIAS_USER, biasprm=bias)
+        else:
+            spec.add_actuator(name="pulse", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrllimited=False)
+        return
     if kind == "actuator":
         bias = np.zeros(mujoco.mjNBIAS)
         parameters = cushion_bias_parameters(scenario)
@@ -130,11 +160,13 @@ def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "
 
 # ------------------------------------------------------------------------------------------- the callback
 _C_SOURCE = r"""
+#include <math.h>
 #include <mujoco/mujoco.h>
 /* cushion force -F(y1, y1_t) on the slide. biasprm = (k0, e, unilateral, c, curve, curve id): with curve != 0
    the elastic force is the cubic Hermite interpolation of the numeric element number "curve id" (n, x[n], f[n],
    d[n]), odd in y, continued linearly beyond its last point; then + c y1_t; a unilateral cushion pushes only, and
-   only for y > 0. No MuJoCo function is called: the library links against nothing. */
+   only for y > 0. pulse != 0 (slot 6): a prescribed half-sine instead, -A sin(pi t / T) for 0 <= t <= T (slots 7, 8).
+   No MuJoCo function is called: the library links against libm only. */
 static mjtNum curve_force(const mjModel* m, int id, mjtNum y) {
   const mjtNum* c = m->numeric_data + m->numeric_adr[id];
   int n = (int)c[0];
@@ -149,6 +181,10 @@ static mjtNum curve_force(const mjModel* m, int id, mjtNum y) {
 }
 mjtNum crossval_cushion_bias(const mjModel* m, const mjData* d, int id) {
   const mjtNum* p = m->actuator_biasprm + id * mjNBIAS;
+  if (p[6] != 0) {
+    mjtNum t = d->time;
+    return (t >= 0 && t <= p[8]) ? -p[7] * sin(3.14159265358979323846 * t / p[8]) : 0;
+  }
   mjtNum y = d->actuator_length[id], v = d->actuator_velocity[id];
   if (p[2] != 0 && y <= 0) return 0;
   mjtNum force = (p[4] != 0 ? curve_force(m, (int)p[5], y) : p[0] * y + p[1] * y * y * y) + p[3] * v;
@@ -208,7 +244,7 @@ def _build_c_callback():
             source, built = Path(work) / "cushion.c", Path(work) / "cushion.so"
             source.write_text(_C_SOURCE)
             try:
-                subprocess.run([compiler, "-O2", "-shared", "-fPIC", f"-I{include}", str(source), "-o", str(built)],
+                subprocess.run([compiler, "-O2", "-shared", "-fPIC", f"-I{include}", str(source), "-o", str(built), "-lm"],
                                check=True, capture_output=True, timeout=60)
                 digest = _digest(built)
                 for target, write in ((recorded, lambda p: p.write_text(digest + "\n")),
@@ -231,6 +267,9 @@ def _build_c_callback():
 
 def python_callback(scenario: Scenario):
     """Cushion bias ``-F(y1)`` as a Python callback (MuJoCo calls it once per actuator per forward)."""
+    if scenario.excitation.prescribed:
+        pulse = pulse_force(scenario)
+        return lambda model, data, actuator_id: pulse(float(data.time))
     cushion, factor = scenario.cushion, main_body_factor(scenario)
     # beyond a curve's end the run goes on (linearly, as in C) and the engine fails it afterwards, naming the
     # compression: an exception cannot cross MuJoCo's C stack
@@ -257,7 +296,7 @@ def cushion_callback(scenario: Scenario, kind: str):
 def check_curve_range(scenario: Scenario, main_disp) -> None:
     """A measured curve compressed beyond its end fails the run (the callback continued linearly meanwhile)."""
     cushion = scenario.cushion
-    if cushion.is_cubic or cushion.extrapolate == "linear":
+    if cushion.is_cubic or cushion.extrapolate == "linear" or scenario.excitation.prescribed:
         return
     y = np.asarray(main_disp)
     deepest = float(y.max() if cushion.contact == "unilateral" else np.max(np.abs(y)))
