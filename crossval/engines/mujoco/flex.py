@@ -9,7 +9,8 @@ two edges) and ``I = pi r^4 / 4`` from the radius (circular section, the default
 Hencky bar chain with hinge stiffness ``EI / h``: no spring constant is tuned, the stiffness comes from E and I.
 Other sections get the radius of the circle with their I, ``(4 I / pi)^(1/4)`` (the model is planar, only I in
 the bending plane enters; MuJoCo has no tube section); mass and the axial springs take the section's A, the
-stress its outer fibre.  A damped beam (``beam.damping_ratio``) is refused: not modelled here.
+stress its outer fibre.  Beam damping (``beam.damping_ratio``): ``<elasticity damping="beta">`` with fem's Rayleigh
+``beta = 2 zeta / omega_1`` (see Damping below).
 Each vertex is a body with slide joints; the model is planar: the out-of-plane slides and the per-edge twist
 hinges flexcomp adds are removed (in-plane bending does not twist; the twist bodies' ~1e-8 kg m^2 against their
 torsion springs would set the step).  Axial: every edge is a spring ``EA / h`` (``<edge stiffness>``, the steel's
@@ -40,6 +41,23 @@ N = 10, 9.9e-7 s at 20, 4.1e-7 s at 40 (baseline).  Measured: 0.98 of it runs, 1
 ``timestep = "auto"`` takes 0.9 of it (stable up to 0.97 on ``large_deflection`` and ``cushion_e_1000``); 1/2 and
 1/4 of the auto step move the peaks by < 0.001 %: the step is set by stability, the error is the spatial
 discretisation.
+
+Damping.  MuJoCo's flex damping is ``C = beta K_bend`` on the bending exactly (finite differences of
+``qfrc_damper`` against ``beta`` times the tangent bending stiffness: 1e-14), so bending mode ``i`` has
+``zeta_i = beta omega_i / 2``; free decay of the clamped 20-segment cable (damped_drop, zeta = 2 %): logarithmic
+decrement zeta_1 = 0.019981 = beta omega_1,flex / 2 to 5e-7 (the target 0.02 less the cable's f1 error, -0.094 %),
+zeta_2 = 0.19995 (target 0.2012, f2 0.6 % low).  The axial edges are left undamped (fem-nl's Kelvin-Voigt also
+damps the axial strain rate; the axial modes, 7.2 to 320 kHz at N = 20, carry none of the compared channels,
+and damping them would set a step ~ 2 / (beta omega_axial^2), smaller still).  The root moment
+includes the damper forces (Kelvin-Voigt section): 0.006 % of the peak on damped_drop.  The damping is explicit
+like the springs, and stiffness-proportional damping overdamps the top bending mode (zeta ~ 20 at N = 20): the
+semi-implicit Euler limit of ``q'' + beta omega^2 q' + omega^2 q = 0`` is ``h < sqrt(beta^2 + 4 / omega^2) - beta``
+(``~ 2 / (beta omega^2)``, falling like N^-4; :func:`damped_step_limit`, RK4 by bisection on its stability
+polynomial), and ``stability_limit`` takes the smaller of it and the undamped one.  Measured on damped_drop at
+N = 20: without beam damping 0.99 x 9.94e-7 s runs and 1.01 x diverges; with it the limit is 4.24e-8 s (0.98
+runs, 1.02 diverges; RK4 5.91e-8 s, the same), 23 x smaller, so the automatic step (0.9 of it, 3.8e-8 s) costs
+~13 s per 0.05 s drop instead of ~0.6 s.  Against fem-nl on damped_drop at the defaults, peak errors: tip_rel_disp
+0.082 %, tip_rel_acc 0.055 %, root_stress 0.077 % (within the tolerances below, no scenario override).
 
 Defaults, measured against ``fem`` (default settings; the shipped scenarios' tips move < 0.5 % of L, where the
 draft large-rotation reference ``crossval/reference/fem_nl.py`` differs from ``fem`` by < 0.01 % on the baseline)
@@ -77,13 +95,14 @@ from pathlib import Path
 import numpy as np
 from scipy import linalg
 
-from ...errors import SettingsError, UnsupportedScenario
+from ...errors import SettingsError
 from ...io import atomic_write_text
 from ...metrics import Tolerance
-from ...reference.modes import duffing_amplitude
+from ...reference.fem import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting
+from .chain import cushion_frequency
 from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, cushion_callback,
                      cushion_installed, main_body_factor, mujoco, time_steps)
 
@@ -124,6 +143,10 @@ def flex_xml(beam, segments: int, axial: str) -> str:
     point = " ".join(f"{x!r} 0 0" for x in points)
     element = " ".join(f"{i} {i + 1}" for i in range(segments + 1))
     edge_stiffness = beam.youngs_modulus * beam.area / h if axial == "elastic" else 0.0
+    # Rayleigh beam damping: MuJoCo's flex damping is beta times the bending stiffness (C = beta K_bend, read back
+    # by finite differences of qfrc_damper); the axial edges are left undamped (module docstring, "Damping")
+    beta = float(rayleigh_beta(beam))
+    damping = f' damping="{beta!r}"' if beta else ""
     return f"""<mujoco model="flex">
   <compiler angle="radian" autolimits="true"/>
   <option gravity="0 0 0">
@@ -135,7 +158,7 @@ def flex_xml(beam, segments: int, axial: str) -> str:
             conaffinity="0" mass="0" rgba="0.6 0.6 0.7 1"/>
       <flexcomp name="beam" type="direct" dim="1" point="{point}" element="{element}" radius="{flex_radius(beam)!r}"
                 mass="1" rgba="0.7 0.7 0.75 1">
-        <elasticity young="{beam.youngs_modulus!r}" poisson="{POISSON!r}"/>
+        <elasticity young="{beam.youngs_modulus!r}" poisson="{POISSON!r}"{damping}/>
         <edge equality="false" stiffness="{edge_stiffness!r}"/>
         <contact contype="0" conaffinity="0"/>
         <pin id="0 1"/>
@@ -259,15 +282,43 @@ def static_tip_deflection(beam, segments: int, axial: str = "elastic", force: fl
 
 def stability_limit(scenario: Scenario, settings: dict) -> tuple[float, float, str]:
     """(largest stable step [s], the frequency that sets it [Hz], which one): the flex's springs (bending and axial
-    edges) and the cushion are explicit under every integrator offered here."""
+    edges), the flex damping (beam damping, :func:`damped_step_limit`) and the cushion are explicit under every
+    integrator offered here."""
     beam = scenario.beam
-    total_mass = scenario.main_body.mass + (beam.beam_mass + beam.tip_mass if scenario.coupling == "two-way" else 0)
-    peak = duffing_amplitude(total_mass, scenario.cushion.k0, scenario.cushion.e, scenario.drop.impact_velocity)
-    cushion = math.sqrt(scenario.cushion.stiffness(peak) / total_mass) / (2 * math.pi)
-    highest = float(flex_modes(beam, settings["segments"], settings["axial"])[1][-1])
-    frequency, what = max((cushion, "cushion"), (highest, "highest flex frequency"))
+    # a prescribed pulse is a function of time, not a stiffness: then only the flex sets the step
+    cushion = 0.0 if scenario.excitation.prescribed else cushion_frequency(scenario)
+    bending, every = flex_modes(beam, settings["segments"], settings["axial"])
+    frequency, what = max((cushion, "cushion"), (float(every[-1]), "highest flex frequency"))
     factor = STABILITY_LIMIT[settings["integrator"]]
-    return factor / (2 * math.pi * frequency), frequency, what
+    limit = factor / (2 * math.pi * frequency)
+    beta = float(rayleigh_beta(beam))
+    if beta:  # the flex damping is explicit too: the top bending mode, overdamped, sets the step (docstring)
+        damped = damped_step_limit(2 * math.pi * float(bending[-1]), beta, settings["integrator"])
+        if damped < limit:
+            return damped, float(bending[-1]), f"highest bending frequency, damped (beta = {beta:.4g} s)"
+    return limit, frequency, what
+
+
+def damped_step_limit(omega: float, beta: float, integrator: str) -> float:
+    """Largest stable step [s] of ``q'' + beta omega^2 q' + omega^2 q = 0`` (a bending mode of the cable with its
+    flex damping ``C = beta K``), the damping explicit as MuJoCo's passive forces are.  Semi-implicit Euler:
+    ``h^2 omega^2 + 2 beta omega^2 h < 4``, i.e. ``h < sqrt(beta^2 + 4 / omega^2) - beta`` (``2 / omega`` without
+    damping, ``~ 2 / (beta omega^2)`` when overdamped); RK4: ``|R(h lambda)| <= 1`` on both roots, by bisection."""
+    if integrator == "euler":
+        return math.sqrt(beta**2 + 4.0 / omega**2) - beta
+    roots = np.roots([1.0, beta * omega**2, omega**2]).astype(complex)
+
+    def stable(h):
+        z = h * roots
+        return bool(np.all(np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24) <= 1 + 1e-12))
+
+    grid = np.linspace(0.0, 4.0 / omega, 4001)[1:]  # beyond RK4's reach (2.83 / |lambda|) for every beta
+    first = next(i for i, h in enumerate(grid) if not stable(h))
+    lo, hi = (grid[first - 1] if first else 0.0), grid[first]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
 
 
 def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
@@ -277,7 +328,9 @@ def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
         target = AUTO_STEP_FRACTION * stability_limit(scenario, settings)[0]
     else:
         target = float(settings["timestep"])
-    every = max(1, int(round(settings["sample_period"] / target)))
+    from .common import sample_period  # "auto": held in samples per period (common.sample_period)
+
+    every = max(1, int(round(sample_period(scenario, settings) / target)))
     intervals = max(1, math.ceil(scenario.drop.duration / (every * target) - 1e-9))
     return scenario.drop.duration / (intervals * every), every, intervals + 1
 
@@ -294,7 +347,7 @@ def drop_spec(scenario: Scenario, settings: dict) -> mujoco.MjSpec:
     add_cushion(spec, scenario, "actuator")
     # qvel in dof order: the slide (the tree's root) first, then x1, z1, x2, ... (or z1, z2, ... without axial dofs)
     per_vertex = 2 if settings["axial"] == "elastic" else 1
-    spec.add_key(name="impact", qvel=[drop.impact_velocity] + [0.0] * (per_vertex * settings["segments"]))
+    spec.add_key(name="impact", qvel=[scenario.initial_velocity] + [0.0] * (per_vertex * settings["segments"]))
     return spec
 
 
@@ -323,9 +376,11 @@ def _simulate(scenario: Scenario, settings: dict, model) -> dict[str, np.ndarray
             raw["tip"][k], raw["tip_acc"][k] = data.qpos[tip_z_qpos], data.qacc_smooth[tip_z_dof]
             # bending moment at the clamp: the moment about the clamp vertex of the flex's forces on the free
             # vertices (every other hinge and every edge spring is internal to them and cancels)
+            # (springs plus flex damping: a Kelvin-Voigt section's moment includes its damper part)
             x = x_rest + (data.qpos[ax_qpos] if len(ax_qpos) else 0.0)
-            fx = data.qfrc_spring[ax_dofs] if len(ax_dofs) else 0.0
-            raw["moment"][k] = np.sum(x * data.qfrc_spring[z_dofs] - data.qpos[z_qpos] * fx)
+            internal = data.qfrc_spring + data.qfrc_damper
+            fx = internal[ax_dofs] if len(ax_dofs) else 0.0
+            raw["moment"][k] = np.sum(x * internal[z_dofs] - data.qpos[z_qpos] * fx)
             if k + 1 < n_samples:
                 mujoco.mj_step(model, data, nstep=every)
                 watch.check("mujoco-flex", raw["time"][k])
@@ -359,8 +414,9 @@ class FlexEngine(MujocoBase):
         "axial": Setting("elastic", "elastic: edge springs EA/h (extensible, large rotation) | none: vertices move "
                                     "only in the drop direction (small rotation)", choices=AXIAL),
         "integrator": Setting("euler", "MuJoCo integrator: " + " | ".join(FLEX_INTEGRATORS), choices=FLEX_INTEGRATORS),
-        "timestep": Setting("auto", "[s], or auto: 0.75 of the explicit stability limit"),
-        "sample_period": Setting(1e-5, "output sampling [s], rounded to whole steps"),
+        "timestep": Setting("auto", "[s], or auto: 0.9 of the explicit stability limit (beam damping included)"),
+        "sample_period": Setting("auto", "output sampling [s], rounded to whole steps; auto: 1e-5 s, held in "
+                                 "samples per period outside the shipped drops' periods"),
         "callback": Setting("fastest", "cushion callback: fastest (c if it builds, else python) | c | python",
                             choices=("fastest", "c", "python")),
     }
@@ -380,15 +436,28 @@ class FlexEngine(MujocoBase):
     BENCH_TARGET_S = 1.0
 
     def validate(self, scenario: Scenario, settings: dict) -> None:
-        """Refuse a time step at or beyond the explicit stability limit (flex springs, cushion)."""
-        if mujoco is None or settings["timestep"] == "auto":
+        """Refuse a time step at or beyond the explicit stability limit (flex springs and damping, cushion), and
+        a run over the step / memory / sample limits (beam damping can shorten the automatic step ~20-fold)."""
+        if mujoco is None:
             return
-        limit, frequency, what = stability_limit(scenario, settings)
-        if settings["timestep"] >= limit:
-            raise SettingsError(
-                f"mujoco-flex.timestep = {settings['timestep']:.3g} s is unstable for integrator "
-                f"'{settings['integrator']}' with {settings['segments']} segments: the stability limit is "
-                f"{limit:.3g} s ({what} {frequency:.4g} Hz); lower the step or use fewer segments")
+        if settings["timestep"] != "auto":
+            limit, frequency, what = stability_limit(scenario, settings)
+            if settings["timestep"] >= limit:
+                raise SettingsError(
+                    f"mujoco-flex.timestep = {settings['timestep']:.3g} s is unstable for integrator "
+                    f"'{settings['integrator']}' with {settings['segments']} segments: the stability limit is "
+                    f"{limit:.3g} s ({what} {frequency:.4g} Hz); lower the step or use fewer segments")
+        super().validate(scenario, settings)  # the run plan against the step / memory / sample limits
+
+    STEP_SETTING = "timestep"
+
+    def plan(self, scenario: Scenario, settings: dict):
+        """Steps of the (possibly automatic) step, and the samples kept (six raw arrays, five channels)."""
+        from ..base import RunPlan
+
+        step, every, samples = step_plan(scenario, settings)
+        nv = settings["segments"] * (2 if settings["axial"] == "elastic" else 1) + 1
+        return RunPlan(scenario.drop.duration / step, nv, samples, samples * 8 * 11, step, step * every)
 
     def stable_timestep(self, scenario: Scenario, settings: dict) -> float:
         return stability_limit(scenario, settings)[0]
@@ -401,12 +470,6 @@ class FlexEngine(MujocoBase):
         return flex_modes(scenario.beam, settings["segments"], settings["axial"])[0][:count]
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
-        zeta = getattr(scenario.beam, "damping_ratio", 0.0)
-        if zeta:
-            # MuJoCo has it (<elasticity damping="beta"> is stiffness-proportional on the bending: measured
-            # zeta_1 = beta omega_1 / 2), but explicit Euler's limit with beta K on the top modes is not worked out here
-            raise UnsupportedScenario(f"mujoco-flex: beam.damping_ratio = {zeta:g} is not modelled (undamped cable "
-                                      "only; its explicit stability limit with flex damping is not established)")
         model = _compile(drop_spec(scenario, settings))
         callback, kind = cushion_callback(scenario, settings["callback"])
         with cushion_installed(callback):
