@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 __all__ = [
     "common_time_base", "resample", "estimate_time_shift", "peak_relative_error", "peak_time_difference",
@@ -429,6 +428,8 @@ def _lagged_correlation(y_ref: np.ndarray, y_cmp: np.ndarray, max_lag: int) -> t
     x, y = y_ref - y_ref.mean(), y_cmp - y_cmp.mean()
     lags = np.zeros(2 * max_lag + 1, dtype=int)
     lags[1::2], lags[2::2] = np.arange(1, max_lag + 1), -np.arange(1, max_lag + 1)
+    from scipy import signal  # here, not at the top: scipy.signal costs ~0.9 s to import, every worker pays it
+
     cross = signal.correlate(y, x, mode="full")[n - 1 + lags]  # sum_i x[i] y[i + lag]
     count = n - np.abs(lags)
     sx, sxx, sy, syy = _running_sum(x), _running_sum(x * x), _running_sum(y), _running_sum(y * y)

@@ -27,7 +27,7 @@ CHEAP_FEM = {"n_elements": 4, "dt": 4e-5}
 #: a sweep of 80 x ~0.15 s of fem drops on 2 workers: long enough to be interrupted, short enough to finish
 N_CASES = 80
 GRID = f"drop.height=0.3:1.5:{N_CASES}"
-SWEEP = ["sweep", "hao_chen_2015", "--grid", GRID, "--workers", "2", "--no-progress"]
+SWEEP = ["sweep", "hao_chen_2015", "--grid", GRID, "--workers", "2", "--no-progress", "--no-batch"]  # case by case
 
 linux_only = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 
@@ -282,7 +282,7 @@ def test_a_second_interrupt_stops_at_once(tmp_path):
     """The first SIGINT lets the running cases finish (seconds each here), the second terminates the workers."""
     store = tmp_path / "s.jsonl"
     proc = _start(["sweep", "hao_chen_2015", "--grid", "drop.height=0.3:1.5:8", "--opt", "n_elements=400",
-                   "--workers", "2", "--no-progress", "--store", str(store)], tmp_path)
+                   "--workers", "2", "--no-progress", "--no-batch", "--store", str(store)], tmp_path)
     try:
         family = _wait_for(lambda: (lambda d: d if len(d) >= 4 else None)(_descendants(proc.pid)), 60, "workers")
         time.sleep(1.0)  # the workers are inside their first (slow) cases
@@ -459,7 +459,8 @@ def test_a_locked_store_is_refused_at_once(tmp_path, capsys, monkeypatch):
 
 @linux_only
 def test_two_sweeps_on_one_store_the_second_is_refused(tmp_path):
-    long_sweep = ["sweep", "hao_chen_2015", "--grid", "drop.height=0.3:1.5:1000", "--workers", "2", "--no-progress"]
+    long_sweep = ["sweep", "hao_chen_2015", "--grid", "drop.height=0.3:1.5:1000", "--workers", "2", "--no-progress",
+                  "--no-batch"]
     proc, store, _ = _started_sweep(tmp_path, sweep=long_sweep)
     try:
         start = time.monotonic()

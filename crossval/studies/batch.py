@@ -14,6 +14,12 @@ that are at least as fine as the automatic step (at most 1.3 % finer at the base
 is therefore at least as well resolved as fem at its defaults (the 0.1 % setting; measured < 0.01 % on the peaks)
 and its result is that of ``solve_fem`` at its own ladder step, to round-off.  ``quantum=None`` keeps fem's
 automatic step exactly (then only members with identical steps are chunked).
+
+Sweeps, the damage map and the critical-value bisections need more: each drop must give what ``FemEngine.run``
+gives it, refusals and failures included, one member's not stopping the others.  :func:`run_members` does that:
+every member at exactly fem's step (:func:`exact_steps`, so the peaks equal the single runs' to round-off), the
+engine's checks on the members that could fail them (:func:`member_refusals`), the engine's own error strings;
+:func:`run_cases_batch` turns it into ``run_case``'s records (one batched task of ``sweeps.run_sweep``).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from .. import engines, scenario as scenario_mod
 from ..engines.fem import STEPS_PER_BEAM_PERIOD, STEPS_PER_MAIN_PERIOD, auto_time_step
 from ..errors import CrossvalError
 from ..reference import fem as fem_ref
+from ..result import jsonable
 from ..scenario import Scenario
 from .physical_drop import zero_crossings
 from .sweeps import SweepCase, run_case
@@ -122,7 +129,7 @@ def fem_peaks_batch(scenarios: Sequence[Scenario], settings: Mapping[str, Any] |
     resolved = resolve_fem_settings(scenarios[0], settings)
     for scn in _representatives(scenarios):  # what the engine refuses (limits, unrepresentable drops) at the extremes
         resolve_fem_settings(scn, settings)
-    if batchable(resolved):
+    if batchable(resolved) and not any(_prescribed(s) for s in scenarios):  # a pulse: the engine, one by one
         steps = batch_time_steps(scenarios, resolved["dt"], quantum)
         return fem_ref.fem_batch_peaks(scenarios, int(resolved["n_elements"]), steps, channels=names)
     value = np.full((len(scenarios), len(names)), np.nan)
@@ -166,6 +173,196 @@ def peak_root_stress_batch(scenarios: Sequence[Scenario], settings: Mapping[str,
     return np.abs(out["value"][:, 0])
 
 
+# --------------------------------------------------------------------------------- members as the engine runs them
+
+#: a member whose screened quantities come within this factor of a limit of fem's checks is checked exactly
+SCREEN_MARGIN = 2.0
+
+
+def _prescribed(scn: Scenario) -> bool:
+    """A prescribed base pulse instead of a drop: the batched recursion does not model it (run by the engine)."""
+    return bool(getattr(getattr(scn, "excitation", None), "prescribed", False))
+
+
+def _error_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def exact_steps(scenarios: Sequence[Scenario], dt: Any = "auto") -> np.ndarray:
+    """Each member's step as ``FemEngine`` runs it: ``dt`` (a number), or fem's automatic step ``auto_time_step``
+    vectorised (the frequencies of :func:`first_bending_frequency` and :func:`main_body_frequency`, within 1e-13 of
+    the scalar ones), returned as the step ``solve_fem`` takes, ``duration / round(duration / dt)``, which the
+    1e-13 cannot move unless ``duration / dt`` is within 1e-9 of a half-integer: those members get the scalar
+    ``auto_time_step``. So the members run at exactly the single run's step."""
+    scenarios = list(scenarios)
+    if not scenarios:
+        return np.zeros(0)
+    if dt != "auto":
+        return np.full(len(scenarios), float(dt))
+    beams = [s.beam for s in scenarios]
+    unique = list(dict.fromkeys(beams))
+    f1 = dict(zip(unique, first_bending_frequency(unique)))
+    f_beam = np.array([f1[b] for b in beams])
+    with np.errstate(all="ignore"):
+        auto = np.minimum(1.0 / (f_beam * STEPS_PER_BEAM_PERIOD), 1.0 / (main_body_frequency(scenarios)
+                                                                          * STEPS_PER_MAIN_PERIOD))
+        duration = np.array([s.drop.duration for s in scenarios])
+        ratio = duration / auto
+        near = ~np.isfinite(ratio) | (np.abs(ratio - np.floor(ratio) - 0.5) < 1e-9 * np.maximum(ratio, 1.0))
+    for i in np.flatnonzero(near):
+        auto[i] = auto_time_step(scenarios[i])
+    return duration / np.maximum(1, np.round(duration / auto))
+
+
+def member_refusals(scenarios: Sequence[Scenario], settings: Mapping[str, Any] | None = None
+                    ) -> tuple[list[str], dict | None]:
+    """What ``FemEngine.run(member, settings)`` refuses before running, per member ("" if nothing), and the resolved
+    settings of an accepted member (None if every member is refused).
+
+    The engine's checks cost ~12 ms a drop (the frequencies of the representability and plan checks), tens of
+    times a batched drop, so they run exactly on one member per beam (the beam's and the settings' checks: mesh,
+    step against the beam period, slenderness) and on every member a vectorised screen puts within a factor
+    :data:`SCREEN_MARGIN` of a drop-dependent limit: the quasi-static tip deflection of ``check_representable``,
+    the step count, memory and samples of ``check_plan``, or derived quantities that are not finite.  A member
+    refused by an exact check gets the engine's own message; the members of a beam whose representative is refused
+    are each checked exactly.  The screen mirrors the checks of today: a new drop-dependent check in the engine
+    reaches the batched members only through the representatives and the screened ones until it is mirrored here.
+    """
+    from ..engines.base import LIMITS, MIN_SAMPLES
+    from ..validity import MAX_DEFLECTION_RATIO
+
+    scenarios = list(scenarios)
+    engine = engines.get("fem")
+    errors = [""] * len(scenarios)
+    resolved: dict | None = None
+    checked: set[int] = set()
+
+    def check(i: int) -> None:
+        nonlocal resolved
+        checked.add(i)
+        try:
+            settled = engine.resolve_settings(scenarios[i], dict(settings or {}))
+        except Exception as exc:  # the engine's refusal, as run_case records it
+            errors[i] = _error_text(exc)
+            return
+        if resolved is None:
+            resolved = dict(settled)
+
+    first_of_beam: dict = {}
+    for i, scn in enumerate(scenarios):
+        first_of_beam.setdefault(scn.beam, i)
+    for i in first_of_beam.values():
+        check(i)
+    refused_beams = {scenarios[i].beam for i in first_of_beam.values() if errors[i]}
+    flagged = np.array([s.beam in refused_beams for s in scenarios], bool)
+    if resolved is None:
+        flagged[:] = True
+    else:
+        plan = engine.plan(scenarios[next(i for i in checked if not errors[i])], resolved)
+        bytes_per_step = plan.memory_bytes / (plan.steps + 1)
+        m = np.array([s.main_body.mass for s in scenarios], float)
+        k0 = np.array([s.cushion.k0 for s in scenarios], float)
+        e = np.array([s.cushion.e for s in scenarios], float)
+        v = np.array([s.drop.impact_velocity for s in scenarios], float)
+        length = np.array([s.beam.length for s in scenarios], float)
+        duration = np.array([s.drop.duration for s in scenarios], float)
+        reach = np.array([(s.beam.tip_mass * s.beam.length**3 / 3 + s.beam.mass_per_length * s.beam.length**4 / 8)
+                          / s.beam.bending_stiffness for s in scenarios], float)
+        with np.errstate(all="ignore"):
+            energy = 0.5 * m * v**2
+            a2 = np.where(e > 0, (-k0 / 2 + np.sqrt(k0**2 / 4 + e * energy)) / (e / 2), 2 * energy / k0)
+            amplitude = np.sqrt(a2)
+            deflection = (k0 * amplitude + e * amplitude**3) / m * reach
+            if resolved["dt"] == "auto":
+                f1 = first_bending_frequency([s.beam for s in scenarios])
+                dt = np.minimum(1.0 / (f1 * STEPS_PER_BEAM_PERIOD),
+                                1.0 / (main_body_frequency(scenarios) * STEPS_PER_MAIN_PERIOD))
+            else:
+                dt = np.full(len(scenarios), float(resolved["dt"]))
+            steps = duration / dt
+            flagged |= ~(np.isfinite(deflection) & np.isfinite(steps) & (dt > 0))
+            flagged |= deflection > MAX_DEFLECTION_RATIO * length / SCREEN_MARGIN
+            flagged |= steps > LIMITS["steps"] / SCREEN_MARGIN
+            flagged |= (steps + 1) * bytes_per_step > LIMITS["memory_bytes"] / SCREEN_MARGIN
+            flagged |= steps < MIN_SAMPLES * SCREEN_MARGIN
+    for i in np.flatnonzero(flagged):
+        if i not in checked:
+            check(int(i))
+    return errors, resolved
+
+
+def run_members(scenarios: Sequence[Scenario], settings: Mapping[str, Any] | None = None,
+                channels: Sequence[str] | None = None, quantum: int | None = None) -> dict:
+    """The peaks ``FemEngine.run(member, settings)`` gives each member, the batchable ones run together.
+
+    Unlike :func:`fem_peaks_batch` (one refusal stops all), each member stands alone as in a sweep: a member
+    the engine refuses (:func:`member_refusals`) or that fails (Newton, divergence) gets the error string
+    ``run_case`` would record (``"SettingsError: ..."``), the others go on.  ``quantum=None`` (default): each member
+    at exactly fem's step (:func:`exact_steps`), so the peaks equal the single runs' to round-off (1e-12); a
+    ``quantum``: the ladder steps of :func:`batch_time_steps`.  Members whose scenario files give fem settings of
+    their own are resolved in groups; what the batched scheme does not take (Newmark, profiles, a prescribed
+    pulse) is run by the engine, one by one.
+
+    Returns ``channels``, ``value`` and ``time`` (members x channels, signed peak and its time), ``dt_used``,
+    ``rebound_time`` (inf if y1 never returns to 0; NaN unless main_disp is a channel), ``error`` (list of str) and
+    ``settings`` (list: each member's resolved settings with ``dt_used``, or {} where it failed).
+    """
+    scenarios = list(scenarios)
+    names = list(channels or fem_ref.BATCH_CHANNELS)
+    count = len(scenarios)
+    value = np.full((count, len(names)), np.nan)
+    when = np.full_like(value, np.nan)
+    used = np.full(count, np.nan)
+    rebound = np.full(count, np.nan)
+    errors = [""] * count
+    used_settings: list[dict] = [{} for _ in range(count)]
+    groups: dict = {}
+    for i, scn in enumerate(scenarios):
+        key = repr(sorted(scn.engine_settings("fem").items()))
+        groups.setdefault(key, []).append(i)
+    engine = engines.get("fem")
+    for idx in groups.values():
+        members = [scenarios[i] for i in idx]
+        refusals, resolved = member_refusals(members, settings)
+        accepted = [j for j, r in enumerate(refusals) if not r]
+        for j, reason in enumerate(refusals):
+            errors[idx[j]] = reason
+        if not accepted:
+            continue
+        alone = [j for j in accepted if not batchable(resolved) or _prescribed(members[j])]
+        together = [j for j in accepted if j not in set(alone)]
+        if together:
+            group = [members[j] for j in together]
+            steps = exact_steps(group, resolved["dt"]) if quantum is None else \
+                batch_time_steps(group, resolved["dt"], quantum)
+            out = fem_ref.fem_batch_peaks(group, int(resolved["n_elements"]), steps, channels=names)
+            for row, j in enumerate(together):
+                i = idx[j]
+                if out["error"][row]:
+                    errors[i] = f"EngineFailure: {out['error'][row]}"
+                    continue
+                value[i], when[i] = out["value"][row], out["time"][row]
+                used[i], rebound[i] = out["dt_used"][row], out["rebound_time"][row]
+                used_settings[i] = {**resolved, "dt_used": float(out["dt_used"][row])}
+        for j in alone:
+            i = idx[j]
+            try:
+                result = engine.run(members[j], dict(settings or {}))
+            except Exception as exc:  # one drop failing does not stop the others
+                errors[i] = _error_text(exc)
+                continue
+            for c, name in enumerate(names):
+                peak = result.peak(name)
+                value[i, c], when[i, c] = peak.value, peak.time
+            used[i] = result.settings.get("dt_used", math.nan)
+            used_settings[i] = jsonable(dict(result.settings))
+            if "main_disp" in names:
+                ups, _ = zero_crossings(result.time, result["main_disp"])
+                rebound[i] = ups[0] if ups else math.inf
+    return {"channels": names, "value": value, "time": when, "dt_used": used, "rebound_time": rebound,
+            "error": errors, "settings": used_settings}
+
+
 # ---------------------------------------------------------------------------------------------- sweep cases
 
 def case_scenarios(cases: Sequence[SweepCase]) -> list[Scenario | Exception]:
@@ -182,13 +379,14 @@ def case_scenarios(cases: Sequence[SweepCase]) -> list[Scenario | Exception]:
     return out
 
 
-def run_cases_batch(cases: Sequence[SweepCase | Mapping], quantum: int | None = STEP_QUANTUM) -> list[dict]:
-    """Peaks of SweepCase-like inputs, fem cases grouped into batches by settings (others run one by one).
+def run_cases_batch(cases: Sequence[SweepCase | Mapping], quantum: int | None = None) -> list[dict]:
+    """Records of SweepCase-like inputs, in the format of ``sweeps.run_case``, the fem cases run together.
 
-    Returns one record per case in the shape of ``sweeps.run_case`` (``case_id``, ``case``, ``peaks`` as
-    ``{channel: [value, time]}``, ``rebound_s``, ``error``, ``settings_used``; ``wall_time_s`` is the batch's time
-    shared out, ``versions`` the engine's).  A drop-in for ``run_sweep(cases).records`` where every case is fem
-    (the damage map, sweeps over heights and cushions), without a process pool or a store.
+    fem cases with the batched scheme's settings (the modal integrator, no profiles) are grouped by scenario file
+    and settings and run through :func:`run_members` (``quantum=None``: at exactly fem's step, so every number
+    equals ``run_case``'s to round-off, 1e-12); each keeps its own failure (a refusal, a load error, a Newton
+    failure) while the others go on.  Other cases run one by one through ``run_case``.  ``wall_time_s`` is the
+    group's time shared out; ``versions`` the engine's.  This is what one batched task of ``run_sweep`` runs.
     """
     cases = [c if isinstance(c, SweepCase) else SweepCase(**c) for c in cases]
     records: list = [None] * len(cases)
@@ -196,31 +394,24 @@ def run_cases_batch(cases: Sequence[SweepCase | Mapping], quantum: int | None = 
     groups: dict = {}
     for i, (case, scn) in enumerate(zip(cases, scenarios)):
         if isinstance(scn, Exception):
-            records[i] = _record(case, {}, f"{type(scn).__name__}: {scn}", math.nan, {})
-        elif case.engine == "fem":
-            key = repr(sorted(dict(case.settings).items()))
+            records[i] = _record(case, {}, _error_text(scn), math.nan, {})
+        elif case.engine == "fem" and batchable(case.settings) and not _prescribed(scn):
+            key = (case.scenario, repr(sorted(dict(case.settings).items())))
             groups.setdefault(key, []).append(i)
         else:
             records[i] = run_case(case)
+    versions = engines.get("fem").versions() if groups else {}
     for idx in groups.values():
         start = time.perf_counter()
-        members = [scenarios[i] for i in idx]
-        settings = dict(cases[idx[0]].settings)
-        try:
-            out = fem_peaks_batch(members, settings, quantum=quantum)
-        except Exception as exc:  # settings the engine refuses: every case of the group fails alike
-            for i in idx:
-                records[i] = _record(cases[i], {}, f"{type(exc).__name__}: {exc}", math.nan, {})
-            continue
+        out = run_members([scenarios[i] for i in idx], dict(cases[idx[0]].settings), quantum=quantum)
         share = (time.perf_counter() - start) / len(idx)
-        resolved = resolve_fem_settings(members[0], settings)
-        versions = engines.get("fem").versions()
         for j, i in enumerate(idx):
-            peaks = {} if out["error"][j] else {c: [float(out["value"][j, k]), float(out["time"][j, k])]
-                                                 for k, c in enumerate(out["channels"])}
-            rebound = None if out["error"][j] else float(out["rebound_time"][j])
-            records[i] = _record(cases[i], peaks, out["error"][j], share,
-                                 {**resolved, "dt_used": float(out["dt_used"][j])}, rebound, versions)
+            if out["error"][j]:
+                records[i] = _record(cases[i], {}, out["error"][j], share, {})
+                continue
+            peaks = {c: [float(out["value"][j, k]), float(out["time"][j, k])] for k, c in enumerate(out["channels"])}
+            records[i] = _record(cases[i], peaks, "", share, out["settings"][j], float(out["rebound_time"][j]),
+                                 versions)
     return records
 
 
@@ -296,6 +487,6 @@ def batch_bench_cli(members: int = 2048, repeats: int = 3) -> int:
     return 0
 
 
-__all__ = ["STEP_QUANTUM", "batch_time_steps", "benchmark_batch", "batch_bench_cli", "case_scenarios",
-           "fem_peaks_batch", "first_bending_frequency", "main_body_frequency", "peak_root_stress_batch",
-           "run_cases_batch"]
+__all__ = ["STEP_QUANTUM", "SCREEN_MARGIN", "batch_time_steps", "benchmark_batch", "batch_bench_cli",
+           "case_scenarios", "exact_steps", "fem_peaks_batch", "first_bending_frequency", "main_body_frequency",
+           "member_refusals", "peak_root_stress_batch", "run_cases_batch", "run_members"]

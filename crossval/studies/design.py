@@ -105,25 +105,202 @@ def critical_value(scn: Scenario, engine: str, key: str, lo: float, hi: float,
 CRITICAL_BRACKETS = {"drop.height": (0.6, 2.4), "cushion.e": (7.2e7, 1.0e9)}
 
 
-def _critical_task(task: tuple) -> CriticalValue:
-    """Worker entry: (scenario dict, source, engine, key, lo, hi, settings) -> CriticalValue."""
-    data, source, engine, key, lo, hi, settings = task
+#: the batched bisection's cost model: one batched fem call costs about this many drops' worth of fixed work
+#: (the step loop: ~0.18 s, against ~1.1 ms a member on the elementwise path, measured at fem's defaults)
+BATCH_CALL_MEMBERS = 160
+#: at most this many levels of the bisection are evaluated ahead in one batched call
+MAX_LEVELS_AHEAD = 6
+
+
+def _levels_ahead(open_brackets: int) -> int:
+    """Bisection levels to evaluate per call for ``open_brackets`` brackets: ``k`` minimising the cost per level
+    ``(BATCH_CALL_MEMBERS + n (2^k - 1)) / k`` (4 for a few brackets, 1 from ~300 on)."""
+    n = max(1, open_brackets)
+    return min(range(1, MAX_LEVELS_AHEAD + 1), key=lambda k: (BATCH_CALL_MEMBERS + n * (2**k - 1)) / k)
+
+
+def _midpoints(lo: float, hi: float, depth: int) -> list[float]:
+    """Every midpoint bisection can reach in ``depth`` levels from (lo, hi), computed as it computes them."""
+    if depth <= 0:
+        return []
+    mid = 0.5 * (lo + hi)
+    return [mid] + _midpoints(lo, mid, depth - 1) + _midpoints(mid, hi, depth - 1)
+
+
+class _Bracket:
+    """One search of :func:`critical_values_batch`, stepped exactly as :func:`critical_value` steps."""
+
+    def __init__(self, scn: Scenario, key: str, lo: float, hi: float, xtol: float, max_expansions: int):
+        self.scn, self.key, self.lo, self.hi, self.xtol = scn, key, float(lo), float(hi), xtol
+        self.f_lo = self.f_hi = math.nan
+        self.expansions_left = max_expansions
+        self.phase = "start"
+        self.failure = ""
+        self.evaluations = 0
+        self.value = math.nan
+
+    def wanted(self, ahead: int) -> list[float]:
+        if self.phase == "start":
+            return [self.lo, self.hi]
+        if self.phase == "expand":
+            return [self.lo / 2] if self.f_lo >= 0 else [self.hi * 2]
+        if self.phase == "bisect":
+            width, floor = self.hi - self.lo, self.xtol * self.lo
+            if floor > 0:  # no deeper than the last level bisection can need (it stops by then)
+                ahead = max(1, min(ahead, math.ceil(math.log2(max(width / floor, 2.0)))))
+            return _midpoints(self.lo, self.hi, ahead)
+        return []
+
+    def fail(self, error: str) -> None:
+        self.phase, self.failure, self.f_lo, self.f_hi = "done", error, math.nan, math.nan
+
+    def advance(self, found: dict[float, tuple[float, str]]) -> None:
+        """Take the excesses (sigma - allowable, or an error) of the points of :meth:`wanted`."""
+        if self.phase == "start":
+            for end in ("lo", "hi"):
+                excess, error = found[getattr(self, end)]
+                if error:
+                    return self.fail(error)
+                setattr(self, f"f_{end}", excess)
+            return self._expand_or_bisect()
+        if self.phase == "expand":
+            self.expansions_left -= 1
+            if self.f_lo >= 0:
+                self.lo, self.hi, self.f_hi = self.lo / 2, self.lo, self.f_lo
+                excess, error = found[self.lo]
+                if error:
+                    return self.fail(error)
+                self.f_lo = excess
+            else:
+                self.lo, self.f_lo, self.hi = self.hi, self.f_hi, self.hi * 2
+                excess, error = found[self.hi]
+                if error:
+                    return self.fail(error)
+                self.f_hi = excess
+            return self._expand_or_bisect()
+        while self.hi - self.lo > self.xtol * self.hi:  # bisection, through the points evaluated ahead
+            mid = 0.5 * (self.lo + self.hi)
+            if mid not in found:
+                return
+            excess, error = found[mid]
+            if error:
+                return self.fail(error)
+            if excess < 0:
+                self.lo, self.f_lo = mid, excess
+            else:
+                self.hi, self.f_hi = mid, excess
+        self.phase, self.value = "done", 0.5 * (self.lo + self.hi)
+
+    def _expand_or_bisect(self) -> None:
+        if self.f_lo < 0 <= self.f_hi:
+            self.phase = "bisect"
+            if not self.hi - self.lo > self.xtol * self.hi:
+                self.advance({})
+        elif self.expansions_left > 0:
+            self.phase = "expand"
+        else:
+            self.phase = "done"
+            self.failure = f"no crossing of the allowable stress in [{self.lo:g}, {self.hi:g}]"
+
+
+def critical_values_batch(searches: Sequence[tuple[Scenario, str, float, float]],
+                          settings: Mapping[str, Any] | None = None, xtol: float = BISECTION_XTOL,
+                          max_expansions: int = 8) -> list[CriticalValue]:
+    """:func:`critical_value` with fem for every (scenario, key, lo, hi), the brackets advanced together.
+
+    Each call of the batched fem (``batch.run_members``: every drop at exactly fem's step, its peak equal to the
+    single run's to round-off) evaluates, for every open bracket, its next point (the first two ends, an
+    expansion) or the midpoints of its next ``k`` bisection levels (:func:`_levels_ahead`: more levels per call
+    while there are few brackets, since a batched call has a fixed cost of ~:data:`BATCH_CALL_MEMBERS` drops).
+    Each bracket is then stepped exactly as :func:`critical_value` steps it (the same expansions, midpoints,
+    comparisons and stop), so the results are the scalar path's: the same brackets and values unless a stress lies
+    within round-off (1e-12) of the allowable, and within ``xtol`` of them anyway. ``evaluations`` counts the
+    drops run for the search (bisection's own and those evaluated ahead); ``wall_time_s`` is the whole batch's.
+    A refusal or failure of a drop ends that search (its ``failure``), not the others.
+    """
+    from .batch import run_members
+
+    start = time.perf_counter()
+    brackets = [_Bracket(scn, key, lo, hi, xtol, max_expansions) for scn, key, lo, hi in searches]
+    while True:
+        open_ = [b for b in brackets if b.phase != "done"]
+        if not open_:
+            break
+        ahead = _levels_ahead(sum(1 for b in open_ if b.phase == "bisect"))
+        points = [(b, x) for b in open_ for x in dict.fromkeys(b.wanted(ahead))]
+        out = run_members([b.scn.with_overrides({b.key: x}) for b, x in points], settings, ("root_stress",))
+        found: dict[int, dict] = {}
+        for (b, x), stress, error in zip(points, np.abs(out["value"][:, 0]), out["error"]):
+            found.setdefault(id(b), {})[x] = (float(stress) - b.scn.beam.allowable_stress, error)
+            b.evaluations += 1
+        for b in open_:
+            b.advance(found.get(id(b), {}))
+    wall = time.perf_counter() - start
+    engine = engines.get("fem")
+    results = []
+    for b in brackets:
+        allowable = b.scn.beam.allowable_stress
+        at = b.value if math.isfinite(b.value) else b.lo
+        try:
+            resolved = jsonable(engine.resolve_settings(b.scn.with_overrides({b.key: at}), settings))
+        except Exception:  # the point is refused: its failure says why
+            resolved = {}
+        results.append(CriticalValue(b.scn.name, "fem", b.key, b.value, (b.lo, b.hi),
+                                     (b.f_lo + allowable, b.f_hi + allowable), allowable, xtol, b.evaluations, wall,
+                                     resolved, engine_version("fem"), b.failure, b.scn.cushion.contact))
+    return results
+
+
+def _critical_task(task: tuple):
+    """Worker entry: ("one", scenario dict, source, engine, key, lo, hi, settings) -> CriticalValue, or
+    ("batch", [(scenario dict, source, key, lo, hi), ...], settings) -> list of CriticalValue (fem, batched)."""
+    if task[0] == "batch":
+        _, items, settings = task
+        return critical_values_batch([(scenario_mod.from_dict(d, name=d["name"], source=src), key, lo, hi)
+                                      for d, src, key, lo, hi in items], settings)
+    _, data, source, engine, key, lo, hi, settings = task
     scn = scenario_mod.from_dict(data, name=data["name"], source=source)
     return critical_value(scn, engine, key, lo, hi, settings)
 
 
-def critical_values(searches: Sequence[tuple[Scenario, str, str]], workers: int | None = None) -> list[CriticalValue]:
-    """:func:`critical_value` per (scenario, engine, key) from :data:`CRITICAL_BRACKETS`, in parallel processes."""
-    tasks = [(scenario_mod.to_dict(scn), scn.source, engine, key, *CRITICAL_BRACKETS[key], None)
-             for scn, engine, key in searches]
-    out: list[CriticalValue | None] = [None] * len(tasks)
+def critical_values(searches: Sequence[tuple[Scenario, str, str]], workers: int | None = None,
+                    batch: bool = True) -> list[CriticalValue]:
+    """:func:`critical_value` per (scenario, engine, key) from :data:`CRITICAL_BRACKETS`.
+
+    ``batch``: the fem searches advance together through the batched fem (:func:`critical_values_batch`, the same
+    values as one bisection after another), in this process when they are all there is, else as one task beside
+    the other engines' searches, which run in parallel processes, one search a task.
+    """
+    fem_idx = [i for i, (_, engine, _) in enumerate(searches) if batch and engine == "fem"]
+    others = [i for i in range(len(searches)) if i not in set(fem_idx)]
+    out: list[CriticalValue | None] = [None] * len(searches)
+
+    def failed(index, failure):
+        scn, engine, key = searches[index]
+        return CriticalValue(scn.name, engine, key, math.nan, CRITICAL_BRACKETS[key], (math.nan, math.nan),
+                             scn.beam.allowable_stress, BISECTION_XTOL, 0, math.nan, {}, engine_version(engine),
+                             failure, scn.cushion.contact)
+
+    if fem_idx and not others:
+        for i, value in zip(fem_idx, critical_values_batch([(searches[i][0], searches[i][2],
+                                                             *CRITICAL_BRACKETS[searches[i][2]]) for i in fem_idx])):
+            out[i] = value
+        return out
+    tasks, members = [], []
+    if fem_idx:
+        tasks.append(("batch", [(scenario_mod.to_dict(searches[i][0]), searches[i][0].source, searches[i][2],
+                                 *CRITICAL_BRACKETS[searches[i][2]]) for i in fem_idx], None))
+        members.append(fem_idx)
+    for i in others:
+        scn, engine, key = searches[i]
+        tasks.append(("one", scenario_mod.to_dict(scn), scn.source, engine, key, *CRITICAL_BRACKETS[key], None))
+        members.append([i])
 
     def done(index, value, failure):
-        scn, engine, key = searches[index]
-        out[index] = value if value is not None else CriticalValue(
-            scn.name, engine, key, math.nan, CRITICAL_BRACKETS[key], (math.nan, math.nan),
-            scn.beam.allowable_stress, BISECTION_XTOL, 0, math.nan, {}, engine_version(engine), failure,
-            scn.cushion.contact)
+        idx = members[index]
+        values = value if isinstance(value, list) else [value] * len(idx)
+        for i, v in zip(idx, values):
+            out[i] = v if v is not None else failed(i, failure)
 
     local_map(_critical_task, tasks, workers or min(len(tasks), os.cpu_count() or 1), done)
     return out
@@ -176,14 +353,16 @@ def choose_map_engine(studies: Mapping[str, Any], threshold: float = THRESHOLDS[
 def damage_map(scn: Scenario, heights: Sequence[float], cushion_e: Sequence[float],
                studies: Mapping[str, ConvergenceStudy] | None = None, engine: str | None = None,
                settings: Mapping[str, Any] | None = None, workers: int | None = None,
-               threshold: float = THRESHOLDS[0], log: Callable[[str], None] | None = None) -> DamageMap:
+               threshold: float = THRESHOLDS[0], log: Callable[[str], None] | None = None,
+               batch: bool = True) -> DamageMap:
     """Peak root stress on the grid ``heights x cushion_e``.
 
     The engine is the fastest whose cheapest settings met ``threshold`` on all three peaks in ``studies`` (the
     references qualify); those settings are then checked against the converged reference of the engine's kinematics
     at the grid's most severe corner (largest
     height and e), and the next candidate is taken if they miss the threshold there.  ``engine``/``settings``
-    given explicitly skip the choice.
+    given explicitly skip the choice.  The grid runs through :func:`run_sweep`: with fem, batched (``batch``; the
+    same numbers as one drop after another, to round-off).
     """
     start = time.perf_counter()
     fallback = (math.nan, REFERENCE_ENGINE, {}, math.nan)
@@ -234,7 +413,7 @@ def damage_map(scn: Scenario, heights: Sequence[float], cushion_e: Sequence[floa
     cases = [SweepCase(scn.source or scn.name, {**base_overrides, "cushion.contact": contact,
                                                 "drop.height": float(h), "cushion.e": float(e)}, name, chosen_settings)
              for contact in contacts for h in heights for e in cushion_e]
-    sweep = run_sweep(cases, workers=workers, progress=False)
+    sweep = run_sweep(cases, workers=workers, progress=False, batch=batch)
     shape = (len(contacts), len(heights), len(cushion_e))
     stress = np.abs(sweep.peaks("root_stress")).reshape(shape)
     peak_time = np.array([r["peaks"]["root_stress"][1] if not r["error"] else math.nan for r in sweep.records])

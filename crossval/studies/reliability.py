@@ -417,17 +417,18 @@ def _settings_for(engine: str, scn: Scenario, settings) -> dict:
     return jsonable(dict(engines.get(engine).resolve_settings(scn, dict(settings or {}))))
 
 
-def _evaluate_chunk(task: tuple) -> tuple[np.ndarray, np.ndarray, list[str], float]:
+def _evaluate_chunk(task: tuple) -> tuple[np.ndarray, np.ndarray, list[str], float, float]:
     """Worker entry: (scenario dict, source, keys, x, engine, settings, batched, quantum) -> (peak |root stress|,
-    allowable, error) per sample and the CPU seconds the chunk took in its process."""
-    cpu = time.process_time()
+    allowable, error) per sample, and the CPU and wall seconds the chunk took in its process."""
+    cpu, wall = time.process_time(), time.perf_counter()
     data, source, keys, x, engine, settings, batched, quantum = task
     scn = scenario_mod.from_dict(data, name=data["name"], source=source)
     members = sample_scenarios(scn, keys, x)
     allowable = np.array([s.beam.allowable_stress for s in members])
     if engine == "fem" and batched and batch_mod.batchable(settings):
         out = batch_mod.fem_peaks_batch(members, settings, ("root_stress",), quantum)
-        return np.abs(out["value"][:, 0]), allowable, list(out["error"]), time.process_time() - cpu
+        return (np.abs(out["value"][:, 0]), allowable, list(out["error"]), time.process_time() - cpu,
+                time.perf_counter() - wall)
     peaks, errors = np.full(len(members), np.nan), [""] * len(members)
     runner = engines.get(engine)
     steps = batch_mod.batch_time_steps(members, settings["dt"], quantum) if engine == "fem" else None
@@ -437,7 +438,7 @@ def _evaluate_chunk(task: tuple) -> tuple[np.ndarray, np.ndarray, list[str], flo
             peaks[i] = runner.run(member, run_settings).peak("root_stress").abs
         except Exception as exc:  # one drop failing does not stop the study
             errors[i] = f"{type(exc).__name__}: {exc}"
-    return peaks, allowable, errors, time.process_time() - cpu
+    return peaks, allowable, errors, time.process_time() - cpu, time.perf_counter() - wall
 
 
 class _SampleStore:
@@ -500,6 +501,11 @@ class _Evaluator:
         self.store = _SampleStore(store, hashlib.sha256(json.dumps(study, sort_keys=True).encode()).hexdigest()[:16])
         self.ran = self.resumed = 0
         self.cpu_s = 0.0  #: CPU seconds of the drops in whichever process ran them
+        self.task_s = 0.0  #: wall seconds of the chunks in their processes (above cpu_s: the cores were shared)
+        if self.workers > 1:  # the pool's fork server imports crossval while this process samples and checks
+            from .sweeps import prestart_workers
+
+            prestart_workers()
 
     def __call__(self, x: np.ndarray, label: str = "", keep: bool = True):
         x = np.atleast_2d(np.asarray(x, float))
@@ -529,8 +535,9 @@ class _Evaluator:
                 if value is None or failure:  # the executor failed, not the drops: nothing is stored
                     lost.append(failure or "no result")
                     return
-                p, a, e, cpu = value
+                p, a, e, cpu, wall = value
                 self.cpu_s += cpu
+                self.task_s += wall
                 peaks[rows], allowable[rows] = p, a
                 for j, r in enumerate(rows):
                     errors[r] = e[j]
@@ -640,6 +647,7 @@ class ReliabilityResult:
     workers: int = 1
     wall_time_s: float = math.nan
     cpu_time_s: float = math.nan  #: CPU seconds of the drops run by this call (all processes)
+    task_time_s: float = math.nan  #: wall seconds of the chunks of drops in their processes, summed
 
     def to_json(self) -> dict:
         return jsonable({
@@ -804,7 +812,8 @@ def _finish(run: dict, method: str, evaluator: _Evaluator, start: float, common:
         ci95_clopper_pearson=tuple(est["ci95_clopper_pearson"]) if "ci95_clopper_pearson" in est else None,
         design_point=point, monte_carlo=run.get("monte_carlo"), failed_runs=run["failed_runs"],
         first_errors=run["first_errors"], ran=evaluator.ran, resumed=evaluator.resumed,
-        wall_time_s=time.perf_counter() - start, cpu_time_s=evaluator.cpu_s, **common)
+        wall_time_s=time.perf_counter() - start, cpu_time_s=evaluator.cpu_s, task_time_s=evaluator.task_s,
+        **common)
 
 
 def uncertain_table_from_file(path) -> dict:
@@ -855,9 +864,13 @@ def benchmark_reliability(samples: int = 100_000, workers: Sequence[int] = (1, 2
                           scenario_name: str = "hao_chen_2015", out=None) -> dict:
     """Wall time of a Monte Carlo reliability study of ``samples`` fem drops at fem's defaults (batched), on each
     worker count, with the CPU time the drops took in their processes and the load average before each run: on a
-    shared machine ``cpu / (workers x wall)`` below 1 shows the cores were busy with other work.
+    shared machine ``cpu / (workers x wall)`` below 1 shows the cores were busy with other work, and ``on_core``
+    (the chunks' CPU time over their wall time in their processes) below 1 that other work took the cores from them.
+    ``alone_s`` estimates the wall time with the cores to itself (the time taken from the chunks given back), for a
+    second scaling figure beside the measured one.
 
-    Prints and returns ``{workers: {"wall_s", "drops_per_s", "cpu_s", "busy", "probability", "load"}, "scaling"}``.
+    Prints and returns ``{workers: {"wall_s", "drops_per_s", "cpu_s", "busy", "on_core", "alone_s", "probability",
+    "load"}, "scaling", "scaling_alone"}``.
     """
     out = out or sys.stdout
     scn = scenario_mod.load(scenario_name)
@@ -869,15 +882,21 @@ def benchmark_reliability(samples: int = 100_000, workers: Sequence[int] = (1, 2
         load = os.getloadavg()[0]
         result = reliability(scn, spec, samples, method="monte-carlo", workers=count)
         wall, cpu = result.wall_time_s, result.cpu_time_s
-        figures[count] = {"wall_s": wall, "drops_per_s": samples / wall, "cpu_s": cpu,
-                          "busy": cpu / (count * wall), "probability": result.probability, "load": load}
+        on_core = cpu / result.task_time_s if result.task_time_s > 0 else math.nan
+        alone = wall - max(0.0, result.task_time_s - cpu) / count
+        figures[count] = {"wall_s": wall, "drops_per_s": samples / wall, "cpu_s": cpu, "busy": cpu / (count * wall),
+                          "on_core": on_core, "alone_s": alone, "probability": result.probability, "load": load}
         print(f"  {count} worker{'s' if count > 1 else ' '}: {wall:7.1f} s, {samples / wall:8.0f} drops/s; drops' "
-              f"cpu {cpu:6.1f} s ({100 * cpu / (count * wall):3.0f} % of {count} core{'s' if count > 1 else ''}); "
-              f"P = {result.probability:.5f}; load average before {load:.2f}", file=out)
+              f"cpu {cpu:6.1f} s ({100 * cpu / (count * wall):3.0f} % of {count} core{'s' if count > 1 else ''}, on a "
+              f"core {100 * on_core:3.0f} % of their time); P = {result.probability:.5f}; load average before "
+              f"{load:.2f}", file=out)
     if 1 in figures and len(figures) > 1:
         top = max(k for k in figures if isinstance(k, int))
         figures["scaling"] = figures[1]["wall_s"] / figures[top]["wall_s"]
-        print(f"  scaling {top} vs 1 worker: {figures['scaling']:.2f} (ideal {top})", file=out)
+        figures["scaling_alone"] = figures[1]["alone_s"] / figures[top]["alone_s"]
+        print(f"  scaling {top} vs 1 worker: {figures['scaling']:.2f} (ideal {top}, goal >= 1.8 on 2; "
+              f"{figures['scaling_alone']:.2f} estimated with the cores to itself); {samples} samples on {top} workers "
+              f"in {figures[top]['wall_s']:.1f} s (goal <= 60 s for 10^5 on 2)", file=out)
     return figures
 
 

@@ -103,6 +103,20 @@ class SweepResult:
     wall_time_s: float
     executor: str
     workers: int | None
+    tasks: int = 0  #: tasks sent to the executor (a batched task runs many cases)
+    slots: int = 0  #: tasks the executor ran at once (local processes, dask worker threads)
+    map_wall_s: float = math.nan  #: from the first task sent to the last result (no pool or cluster start-up)
+    compute_s: float = 0.0  #: seconds spent inside the tasks, summed over them (measured in the workers)
+    cpu_s: float = 0.0  #: CPU seconds of the tasks' processes while in them (below compute_s: cores shared)
+
+    @property
+    def task_overhead(self) -> float:
+        """Share of the executor's time not spent computing: ``1 - compute_s / (slots x map_wall_s)`` with the
+        slots the tasks could fill (scheduling, transfers, pickling, start of the workers, idle at the end)."""
+        used = min(self.slots, self.tasks)
+        if not used or not self.map_wall_s > 0:
+            return math.nan
+        return 1.0 - self.compute_s / (used * self.map_wall_s)
 
     @property
     def failed(self) -> list[dict]:
@@ -318,9 +332,21 @@ def _mp_context():
     # a fresh interpreter per worker, preloaded once: no fork of a parent holding threads (tqdm, BLAS, dask)
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["crossval.studies", "crossval.engines.fem"])
+        context.set_forkserver_preload(["crossval.studies", "crossval.studies.batch", "crossval.engines.fem"])
         return context
     return multiprocessing.get_context("spawn")
+
+
+def prestart_workers() -> None:
+    """Start the fork server now, in the background: it imports crossval (~0.7 s) once for every worker it will
+    fork, so a pool made a little later (after sampling, checks) need not wait for it. No-op without forkserver."""
+    context = _mp_context()
+    if context.get_start_method() != "forkserver":
+        return
+    from multiprocessing import forkserver
+
+    with one_blas_thread_for_children():  # the server's numpy, and so every worker's, gets one BLAS thread
+        forkserver.ensure_running()
 
 
 @contextlib.contextmanager
@@ -543,6 +569,18 @@ def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, A
         pending = [i for i in pending if i not in finished]
 
 
+def dask_worker_config() -> dict:
+    """dask settings for the local clusters crossval starts: no statistical profiler (it samples each task's stack
+    every 10 ms: ~5 % of a batched task) and no ``MALLOC_TRIM_THRESHOLD_`` from the nanny (set, it turns off glibc's
+    adaptive mmap threshold, so each large temporary of the batched fem is an mmap: measured +47 % CPU, 5000 cases
+    on 2 workers). Workers of a cluster of your own: ``MALLOC_MMAP_THRESHOLD_=33554432`` does about as well."""
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}
+
+
 def _dask_client(workers: int | None, scheduler):
     """(client, close) for ``scheduler``: an address, reached within :data:`DASK_CONNECT_TIMEOUT_S` or refused
     (CrossvalError); a connected Client (not closed here); None: a local cluster of ``workers`` processes."""
@@ -552,8 +590,12 @@ def _dask_client(workers: int | None, scheduler):
         raise CrossvalError('the dask executor needs dask.distributed: pip install "dask[distributed]"') from None
     if isinstance(scheduler, Client):
         return scheduler, lambda: None
-    if scheduler is None:
-        client = Client(n_workers=workers or os.cpu_count(), processes=True, dashboard_address=None)
+    if scheduler is None:  # one task per process at a time (the drops hold the GIL), one BLAS thread each
+        import dask
+
+        with one_blas_thread_for_children(), dask.config.set(dask_worker_config()):
+            client = Client(n_workers=workers or os.cpu_count(), threads_per_worker=1, processes=True,
+                            dashboard_address=None)
         cluster = getattr(client, "cluster", None)
 
         def close() -> None:
@@ -617,8 +659,85 @@ def _check_executor(executor: str, workers, scheduler) -> None:
                             "fight over the cores; use at most " + str(MAX_WORKERS_PER_CORE * cores))
 
 
+#: batched fem tasks of a sweep (``run_sweep(batch=True)``, the automatic chunk size of :func:`batch_task_size`):
+#: at least this many cases a task, unless fewer would leave a worker idle. A batched drop costs 0.4-2 ms plus
+#: ~0.2 s of fixed cost per block (the step loop, the engine's checks on a member per beam), so a task of 256
+#: computes for ~0.3-1 s, against ~1 ms per task on the local pool and a few ms on dask (scheduling, transfers)
+BATCH_TASK_MIN_CASES = 256
+#: ... at most this many (the batched scheme's block); progress, and dask's loss on an interruption, go by tasks
+BATCH_TASK_MAX_CASES = 4096
+#: ... and this many tasks per worker and round: the chunks are dealt out, so they hold like mixes and finish
+#: together; smaller ones cost more (measured, 5000 cases on 2 workers: 2 tasks a worker took 12 % more CPU than 1,
+#: each task paying the step loop's fixed cost on its own partial blocks)
+BATCH_TASKS_PER_WORKER = 1
+#: fem cases of one scenario and settings fewer than this run one by one, a task each (a batched call's fixed
+#: cost is that of ~4 single drops, so a batch of a few saves well under a second)
+BATCH_MIN_CASES = 16
+
+
+def batch_task_size(cases: int, slots: int) -> int:
+    """Cases per batched task (the automatic chunk size): ``cases`` cut into rounds of
+    ``slots x BATCH_TASKS_PER_WORKER`` equal tasks, as few rounds as keep a task within
+    :data:`BATCH_TASK_MAX_CASES`; raised to :data:`BATCH_TASK_MIN_CASES` but never past an equal share per slot."""
+    slots = max(1, int(slots))
+    per_round = slots * BATCH_TASKS_PER_WORKER
+    rounds = max(1, math.ceil(cases / (per_round * BATCH_TASK_MAX_CASES)))
+    size = math.ceil(cases / (per_round * rounds))
+    size = max(size, min(BATCH_TASK_MIN_CASES, math.ceil(cases / slots)))
+    return max(1, size)
+
+
+def _batchable_case(case: SweepCase) -> bool:
+    from .batch import batchable
+
+    return case.engine == "fem" and batchable(case.settings)
+
+
+def _plan_tasks(cases: Sequence[SweepCase], batch: bool, slots: int) -> list[tuple[bool, list[int]]]:
+    """(batched, indexes of ``cases``) per task: batchable fem cases in chunks of one scenario and settings, of
+    about :func:`batch_task_size` cases (equal within a group, dealt out in turn, so that each chunk holds a like mix
+    of a grid's cheap and dear corners and the workers finish together); every other case a task of its own."""
+    groups: dict = {}
+    singles: list[int] = []
+    for i, case in enumerate(cases):
+        if batch and _batchable_case(case):
+            groups.setdefault((case.scenario, repr(sorted(dict(case.settings).items()))), []).append(i)
+        else:
+            singles.append(i)
+    for key in [k for k, idx in groups.items() if len(idx) < BATCH_MIN_CASES]:
+        singles += groups.pop(key)
+    size = batch_task_size(sum(map(len, groups.values())), slots)
+    tasks = [(False, [i]) for i in sorted(singles)]
+    for idx in groups.values():
+        count = math.ceil(len(idx) / size)
+        tasks += [(True, idx[k::count]) for k in range(count)]
+    return tasks
+
+
+def _sweep_task(task: tuple[bool, tuple[SweepCase, ...]]) -> tuple[list[dict], float, float]:
+    """Worker entry: (batched, cases) -> (their records in order, the seconds this task computed, its CPU seconds)."""
+    start, cpu = time.perf_counter(), time.process_time()
+    batched, cases = task
+    if batched:
+        from .batch import run_cases_batch
+
+        records = run_cases_batch(cases)
+    else:
+        records = [run_case(case) for case in cases]
+    return records, time.perf_counter() - start, time.process_time() - cpu
+
+
+def _slots(executor: str, workers: int | None, connected) -> int:
+    if executor == "local" or connected is None:
+        return workers or os.cpu_count() or 1
+    try:
+        return max(1, sum(connected[0].nthreads().values()))
+    except Exception:  # a scheduler without workers yet, an old client
+        return workers or 1
+
+
 def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int | None = None, scheduler=None,
-              store=None, progress: bool = True, retry_failed: bool = False) -> SweepResult:
+              store=None, progress: bool = True, retry_failed: bool = False, batch: bool = True) -> SweepResult:
     """Run ``cases`` in parallel; records come back in the order of ``cases`` whichever executor ran them.
 
     Parameters
@@ -640,6 +759,14 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         locked while the sweep runs: a second sweep on it is refused (CrossvalError).
     progress : bool
         A progress bar (tqdm) or counter on stderr.
+    batch : bool
+        fem cases with the batched scheme's settings (modal integrator, no profiles) run in chunks, one batched
+        fem call per task (``crossval.studies.batch.run_cases_batch``: each case at exactly fem's step, so its
+        record equals ``run_case``'s to round-off, 1e-12, with its own error if it fails); the chunk size is
+        automatic (:func:`batch_task_size`: a task per worker and round, at most 4096 cases, so the task
+        overhead stays a few % of the compute: ``SweepResult.task_overhead``). A batched task the executor loses (a
+        crashed or lost worker) has its cases run again one by one; Ctrl-C lets a running batched task finish
+        whole (seconds). ``False``: every case a task of its own.
 
     Notes
     -----
@@ -668,7 +795,13 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         todo_ids = list(dict.fromkeys(i for i in ids if i not in records))  # a case listed twice runs once
         todo = [cases[ids.index(i)] for i in todo_ids]
         connected = _dask_client(workers, scheduler) if todo and executor == "dask" else None  # before the bar
+        kept = (connected[0], lambda: None) if connected else None  # open for a second round; closed below
         bar = _Progress(len(unique), len(unique) - len(todo), progress)
+        slots = _slots(executor, workers, connected)
+        plan = _plan_tasks(todo, batch, slots)
+        current = plan
+        stats = {"compute": 0.0, "cpu": 0.0, "map": 0.0}
+        retry: list[int] = []
 
         def done(index: int, record: dict | None, failure: str) -> None:
             case = todo[index]
@@ -680,12 +813,36 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
             records[case.case_id] = record
             bar.update()
 
+        def task_done(index: int, value, failure: str) -> None:
+            batched, members = current[index]
+            if value is None:
+                if batched:  # the executor lost a batched task: its cases run again, one by one
+                    retry.extend(members)
+                else:
+                    done(members[0], None, failure)
+                return
+            task_records, seconds, cpu = value
+            stats["compute"] += seconds
+            stats["cpu"] += cpu
+            for i, record in zip(members, task_records):
+                done(i, record, "")
+
+        def run(tasks) -> None:
+            items = [(batched, tuple(todo[i] for i in members)) for batched, members in tasks]
+            tic = time.perf_counter()
+            if executor == "local":
+                local_map(_sweep_task, items, slots, task_done)
+            else:
+                _dask_map(_sweep_task, items, workers, scheduler, task_done, kept)
+            stats["map"] += time.perf_counter() - tic
+
         try:
             with sigterm_as_interrupt():
-                if todo and executor == "local":
-                    local_map(run_case, todo, workers or os.cpu_count() or 1, done)
-                elif todo:
-                    _dask_map(run_case, todo, workers, scheduler, done, connected)
+                if todo:
+                    run(plan)
+                if retry:
+                    current = [(False, [i]) for i in retry]
+                    run(current)
         except KeyboardInterrupt:
             bar.close()
             if sink.path:
@@ -694,10 +851,13 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
             raise
         finally:
             bar.close()
+            if connected:
+                connected[1]()
     finally:
         sink.close()
     return SweepResult(cases, [records[i] for i in ids], len(todo), len(unique) - len(todo),
-                       time.perf_counter() - start, executor, workers)
+                       time.perf_counter() - start, executor, workers, len(plan), slots, stats["map"],
+                       stats["compute"], stats["cpu"])
 
 
 def _grid_axes(specs: Sequence[str]) -> list[tuple[str, list]]:
@@ -795,7 +955,7 @@ def _corners(axes: Sequence[tuple[str, list]], limit: int = FULL_SETTINGS_CHECK)
 def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence[str] = (),
               overrides: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None,
               executor: str = "local", workers: int | None = None, scheduler: str | None = None, store=None,
-              progress: bool = True, csv=None) -> int:
+              progress: bool = True, csv=None, batch: bool = True) -> int:
     """``crossval sweep``: one engine over a grid of overrides; prints peak root stress per case.
 
     Exit 2 (CrossvalError) for bad input, found before any worker starts: the grid (COUNT >= 1, a key once), every
@@ -821,15 +981,17 @@ def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence
         return 1
     try:
         result = run_sweep(cases, executor=executor, workers=workers, scheduler=scheduler, store=store,
-                           progress=progress)
+                           progress=progress, batch=batch)
     except OutputFailure as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     keys = list(dict.fromkeys(k for c in cases for k in c.overrides))
     lines = [",".join(keys + ["root_stress_peak_Pa", "tip_rel_disp_peak_m", "tip_rel_acc_peak_m_s2", "wall_time_s",
                               "error"])]
+    tasks = (f" ({result.tasks} tasks on {min(result.slots, result.tasks)} workers, task overhead "
+             f"{100 * result.task_overhead:.1f} %)") if result.tasks else ""
     print(f"{len(cases)} cases of {scenario_name} on {engine} ({executor}): ran {result.ran}, from the store "
-          f"{result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s")
+          f"{result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s{tasks}")
     for case, record in zip(cases, result.records):
         values = [case.overrides.get(k, "") for k in keys]
         peaks = [record["peaks"].get(c, [math.nan])[0] for c in ("root_stress", "tip_rel_disp", "tip_rel_acc")]
@@ -857,27 +1019,82 @@ def benchmark_cases(n_cases: int = 200, engine: str = REFERENCE_ENGINE) -> list[
     return grid[:n_cases]
 
 
-def sweep_benchmark(n_cases: int = 200, workers: Sequence[int] = (1, 2), engine: str = REFERENCE_ENGINE,
-                    out=None) -> dict[int, float]:
-    """Print and return cases per second of a ``n_cases`` grid for each local worker count, and the scaling ratio.
+#: cases of the batched and dask parts of :func:`sweep_benchmark`
+BENCH_BATCHED_CASES = 5000
 
-    Wall times include starting each pool's workers (forked from a server started once, before the timings).
-    fem is the fastest engine.
+
+def _bench_line(label: str, result: SweepResult, count: int) -> str:
+    busy = result.cpu_s / result.compute_s if result.compute_s else math.nan
+    return (f"  {label}: {result.wall_time_s:7.2f} s, {count / result.wall_time_s:7.1f} cases/s, {result.tasks} tasks, "
+            f"task overhead {100 * result.task_overhead:4.1f} %, tasks on a core {100 * busy:3.0f} % of their time "
+            f"({len(result.failed)} failed)")
+
+
+def sweep_benchmark(n_cases: int = 200, workers: Sequence[int] = (1, 2), engine: str = REFERENCE_ENGINE,
+                    out=None, batched_cases: int = BENCH_BATCHED_CASES, dask: bool = True) -> dict:
+    """Print and return cases per second of sweeps over a drop height x cushion.e grid on each local worker count,
+    with the scaling ratio: ``n_cases`` one case a task (``batch=False``), then ``batched_cases`` in batched fem
+    tasks (the automatic chunk size), then (``dask`` and dask.distributed installed) the batched sweep on a local
+    dask cluster of ``max(workers)`` one-thread workers, started and warmed up (imports) outside the timing, as an
+    existing cluster is.  Each line gives the task overhead, ``1 - compute in the tasks / (slots x the executor's
+    wall time)``: scheduling, transfers, pool start, idle workers at the end (target < 5 %).
+
+    Local wall times include starting each pool's workers (forked from a server started once, before the timings).
+    Returns ``{count: cases/s}`` of the one-case-a-task sweeps, plus ``"batched"`` and ``"dask"``: ``{count:
+    {"rate", "overhead"}}``.
     """
     out = out or sys.stdout
     cases = benchmark_cases(n_cases, engine)
     run_sweep(cases[:1], workers=1, progress=False)  # start the fork server once, outside the timings
-    rates = {}
-    print(f"sweep benchmark: {len(cases)} {engine} drops (drop height x cushion.e grid), local process pool, "
-          f"{os.cpu_count()} cores", file=out)
+    rates: dict = {}
+    print(f"sweep benchmark: {engine} drops over a drop height x cushion.e grid, {os.cpu_count()} cores, load "
+          f"average {os.getloadavg()[0]:.2f}", file=out)
+    print(f"one case a task ({len(cases)} cases), local process pool:", file=out)
     for count in workers:
-        result = run_sweep(cases, workers=count, progress=False)
+        result = run_sweep(cases, workers=count, progress=False, batch=False)
         rates[count] = len(cases) / result.wall_time_s
-        print(f"  {count} worker{'s' if count > 1 else ' '}: {result.wall_time_s:7.2f} s, {rates[count]:7.2f} cases/s"
-              f" ({len(result.failed)} failed)", file=out)
+        print(_bench_line(f"{count} worker{'s' if count > 1 else ' '}", result, len(cases)), file=out)
     if 1 in rates and len(rates) > 1:
         top = max(rates)
         print(f"  scaling ratio {top} vs 1 worker: {rates[top] / rates[1]:.2f} (ideal {top})", file=out)
+    if engine != "fem" or batched_cases < 1:
+        return rates
+    big = benchmark_cases(batched_cases, engine)
+    rates["batched"] = {}
+    print(f"batched fem tasks ({len(big)} cases, automatic chunk size), local process pool:", file=out)
+    for count in workers:
+        result = run_sweep(big, workers=count, progress=False)
+        rates["batched"][count] = {"rate": len(big) / result.wall_time_s, "overhead": result.task_overhead}
+        print(_bench_line(f"{count} worker{'s' if count > 1 else ' '}", result, len(big)), file=out)
+    batched = rates["batched"]
+    if 1 in batched and len(batched) > 1:
+        top = max(batched)
+        print(f"  scaling ratio {top} vs 1 worker: {batched[top]['rate'] / batched[1]['rate']:.2f} (ideal {top}); "
+              f"{batched[1]['rate'] / rates.get(1, math.nan):.1f}x the one-case-a-task rate on 1 worker", file=out)
+    if not dask:
+        return rates
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        print("dask: not installed (pip install \"dask[distributed]\"): no dask figures", file=out)
+        return rates
+    import dask
+
+    count = max(workers)
+    tic = time.perf_counter()
+    with one_blas_thread_for_children(), dask.config.set(dask_worker_config()):
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        with Client(cluster) as client:
+            run_sweep(big[:2 * BATCH_MIN_CASES * count], executor="dask", scheduler=client, progress=False)  # imports
+            started = time.perf_counter() - tic
+            result = run_sweep(big, executor="dask", scheduler=client, progress=False)
+    finally:
+        cluster.close()
+    rates["dask"] = {count: {"rate": len(big) / result.wall_time_s, "overhead": result.task_overhead}}
+    print(f"batched fem tasks ({len(big)} cases) on a local dask cluster ({count} workers x 1 thread; started and "
+          f"warmed up in {started:.1f} s, not counted):", file=out)
+    print(_bench_line(f"{count} worker{'s' if count > 1 else ' '}", result, len(big)), file=out)
     return rates
 
 
