@@ -12,6 +12,7 @@ import numpy as np
 
 from . import engines, metrics, verification
 from .errors import ScenarioError
+from .filters import filter_history
 from .metrics import IsoRating, Tolerance
 from .result import CHANNELS, COMPARED, Peak, TimeHistory
 
@@ -95,6 +96,7 @@ class PairComparison:
     compared_engine: str
     channels: dict[str, ChannelComparison]
     not_provided: tuple[str, ...] = ()  #: channels one of the two engines does not provide
+    cfc: int | None = None  #: CFC class the accelerations were filtered with before scoring (None: raw)
 
     @property
     def verdict(self) -> str:
@@ -113,12 +115,14 @@ class PairComparison:
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "reference": self.reference_engine, "compared": self.compared_engine,
                 "verdict": self.verdict, "passed": self.passed, "not_provided": list(self.not_provided),
+                "filter": f"CFC {self.cfc}" if self.cfc else "none",
                 "channels": {k: v.to_dict() for k, v in self.channels.items()}}
 
 
 def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[str, Any] | None = None,
             channels=tuple(CHANNELS), max_shift_fraction: float = 0.1,
-            uncertainty: Mapping[str, float] | None = None, full: bool = True) -> PairComparison:
+            uncertainty: Mapping[str, float] | None = None, full: bool = True, cfc: int | None = None
+            ) -> PairComparison:
     """Align ``compared`` to ``reference`` on a common time base and score each channel.
 
     The common base is the overlap of both windows at the coarser of the two steps; peaks are taken from each
@@ -126,9 +130,12 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
     reported, never applied.  ``uncertainty`` (channel -> u_num of the reference peak, in the channel's unit)
     turns a verdict whose tolerance band is narrower than 3 u_num into "undecidable". ``full=False`` skips the
     history metrics (ISO/TS 18571, Sprague-Geers, NRMSE, time shift: nan / None), for a peaks-only comparison.
+    ``cfc``: filter both histories' accelerations with that CFC class first (``filters.filter_history``); the
+    reference's ``uncertainty`` is then still that of its raw peaks.
     """
     if reference.scenario != compared.scenario:
         raise ValueError(f"cannot compare runs of different scenarios: {reference.scenario} vs {compared.scenario}")
+    reference, compared = filter_history(reference, cfc), filter_history(compared, cfc)
     time = metrics.common_time_base(reference.time, compared.time)
     out = {}
     both = [c for c in channels if reference.provides(c) and compared.provides(c)]
@@ -160,4 +167,4 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
             time=time, reference=ref, compared=cmp_,
         )
     missing = tuple(c for c in channels if c not in both)
-    return PairComparison(reference.scenario, reference.engine, compared.engine, out, missing)
+    return PairComparison(reference.scenario, reference.engine, compared.engine, out, missing, cfc)

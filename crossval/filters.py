@@ -267,3 +267,44 @@ def _step(time_or_dt, n: int) -> float:
     if not np.allclose(steps, dt, rtol=_UNIFORM_RTOL, atol=0.0):
         raise ValueError("sample times must be uniform: resample the record first")
     return dt
+
+
+# --------------------------------------------------------------------------------------------- on histories
+#: the channels a CFC filter applies to when it is selected (``--cfc``): the accelerations; displacements and the
+#: stress are left as computed
+ACCELERATION_CHANNELS = ("main_acc", "tip_rel_acc")
+
+
+def check_cfc(cfc) -> int | None:
+    """``None`` (no filter) or one of the standard's classes; anything else is a one-line error naming ``--cfc``."""
+    from .errors import CrossvalError
+
+    if cfc is None:
+        return None
+    if cfc not in CFC_CLASSES:
+        raise CrossvalError(f"--cfc: a channel frequency class of SAE J211-1 / ISO 6487 is one of "
+                            f"{', '.join(map(str, CFC_CLASSES))}, got {cfc!r}")
+    return int(cfc)
+
+
+def filter_history(history, cfc: int | None):
+    """``history`` with its acceleration channels (:data:`ACCELERATION_CHANNELS`) CFC-filtered (zero phase, on the
+    history's own uniform samples); the same object when ``cfc`` is None. A record sampled too slowly for the
+    class, or not uniformly, raises ValueError (the comparator reports it)."""
+    import dataclasses
+
+    if cfc is None:
+        return history
+    channels = dict(history.channels)
+    for name in ACCELERATION_CHANNELS:
+        if name in channels:
+            channels[name] = cfc_filter(history.time, channels[name], cfc)
+    return dataclasses.replace(history, channels=channels, notes=(*history.notes, f"CFC {cfc} on accelerations"))
+
+
+def filter_text(cfc: int | None) -> str:
+    """What the report says of the filter."""
+    if cfc is None:
+        return "no filter: the accelerations as computed (CFC off, the default)"
+    return (f"CFC {cfc} (SAE J211-1 Appendix C, 4-pole zero-phase Butterworth, -3 dB at {_F_N[cfc]:g} Hz) on "
+            f"{' and '.join(ACCELERATION_CHANNELS)}")

@@ -154,3 +154,28 @@ def test_corridor_table():
     np.testing.assert_allclose(upper, [0.5, 0.5, 0.5, -8.5, 0.5 - 9 * math.log2(20_000 / 1650)])
     with pytest.raises(ValueError, match="no corridor"):
         cfc_corridor(100)
+
+
+# ------------------------------------------------------------------------------ selected for metrics and SRS
+def test_selected_filter_reaches_the_comparison_and_the_srs():
+    """``--cfc``: both histories' accelerations are filtered before the metrics (the comparison says so), the
+    displacements and the stress are not; the SRS of a filtered history is that of the filtered channel."""
+    from crossval import engines, scenario
+    from crossval.compare import compare
+    from crossval.filters import cfc_filter, filter_history
+    from crossval.pipeline import spectra_of
+    from crossval.shock import srs
+
+    scn = scenario.load("hao_chen_2015")
+    ref = engines.get("fem").run(scn)
+    other = engines.get("ifdm").run(scn)
+    raw, filtered = compare(ref, other), compare(ref, other, cfc=180)
+    assert raw.cfc is None and filtered.cfc == 180 and filtered.to_dict()["filter"] == "CFC 180"
+    expected = cfc_filter(ref.time, ref["tip_rel_acc"], 180)
+    assert filtered.channels["tip_rel_acc"].reference_peak.abs == pytest.approx(np.max(np.abs(expected)), rel=1e-12)
+    assert filtered.channels["tip_rel_disp"].peak_error == raw.channels["tip_rel_disp"].peak_error
+    assert filtered.channels["root_stress"].peak_error == raw.channels["root_stress"].peak_error
+    spectra = spectra_of(ref, cfc=180)
+    direct = srs(ref.time, expected + cfc_filter(ref.time, ref["main_acc"], 180))
+    np.testing.assert_allclose(spectra["tip_abs_acc"].maximax, direct.maximax, rtol=1e-12)
+    assert filter_history(ref, None) is ref
