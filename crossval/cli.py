@@ -1,4 +1,4 @@
-"""Command line: ``python -m crossval {list,run,modes,compare,all,bench,converge,sweep}``.
+"""Command line: ``python -m crossval {list,run,modes,compare,all,bench,converge,sweep,scales}``.
 
 Results go to stdout, progress and warnings to stderr; bad input is one line on stderr and exit 2.
 """
@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -20,6 +21,7 @@ from pathlib import Path  # noqa: E402
 
 from . import engines, scenario as scenario_mod  # noqa: E402
 from .errors import CrossvalError  # noqa: E402
+from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
 from .result import COMPARED, settings_text  # noqa: E402
 from .runtime import log  # noqa: E402
@@ -36,6 +38,9 @@ def _overrides(pairs: list[str] | None) -> dict:
 
 def _load(args):
     return scenario_mod.load(args.scenario, _overrides(args.set))
+
+
+CFC_HELP = "filter the accelerations with this SAE J211 / ISO 6487 class (60, 180, 600, 1000) first; default off"
 
 
 def _settings(args) -> dict:
@@ -153,14 +158,16 @@ def cmd_all(args) -> int:
         raise CrossvalError(f"--workers: must be >= 1, got {args.workers}")
     check_writable(args.reports, "--reports", kind="folder")
     return run_all(reports_dir=args.reports, scenarios=args.scenario or None, engine_names=args.engines,
-                   strict=args.strict, quick=args.quick, workers=args.workers)
+                   strict=args.strict, quick=args.quick, workers=args.workers, cfc=check_cfc(args.cfc))
 
 
 def cmd_bench(args) -> int:
-    if args.batch:
+    if args.batch or args.rollout:
+        from .engines.mujoco.rollout import rollout_bench_cli
         from .studies.batch import batch_bench_cli
 
-        return batch_bench_cli(args.members)
+        # --batch: the batched fem, then the batched mujoco-native (mujoco.rollout) lines; --rollout: those alone
+        return (batch_bench_cli(args.members) if args.batch else 0) or rollout_bench_cli(args.rollout_members)
     if args.reliability:
         from .studies.reliability import benchmark_reliability
 
@@ -192,45 +199,115 @@ def cmd_sweep(args) -> int:
 
     return sweep_cli(args.scenario, args.engine, args.grid, overrides=_overrides(args.set),
                      settings=_settings(args), executor=args.executor, workers=args.workers,
-                     scheduler=args.scheduler, store=args.store, progress=not args.no_progress, csv=args.csv)
+                     scheduler=args.scheduler, store=args.store, progress=not args.no_progress, csv=args.csv,
+                     batch=not args.no_batch)
 
 
 def cmd_compare(args) -> int:
     from .pipeline import compare_cli
 
     names = [n for n in args.engines.split(",") if n]
-    return compare_cli(_load(args), names, _engine_settings(args, names), as_json=args.json)
+    return compare_cli(_load(args), names, _engine_settings(args, names), as_json=args.json,
+                       cfc=check_cfc(args.cfc))
 
 
 def cmd_srs(args) -> int:
     """``crossval srs``: the maximax shock response spectrum of one engine's drop."""
     from .pipeline import SRS_CHANNELS, shock_channel
+    from .filters import filter_history, filter_text
     from .shock import srs, srs_frequencies
 
     if args.channel not in SRS_CHANNELS:
         raise CrossvalError(f"--channel: must be one of {', '.join(SRS_CHANNELS)}, got {args.channel!r}")
     if not (args.q > 0.5 and args.q < 1e6):
         raise CrossvalError(f"--q: must be in (0.5, 1e6), got {args.q!r}")
+    cfc = check_cfc(args.cfc)
     scn = _load(args)
     outcome = engines.run_safely(args.engine, scn, _settings(args))
     if not outcome.ok:
         print(f"error: engine {args.engine} failed: {outcome.error}", file=sys.stderr)
         return 1
     try:
-        spectrum = srs(outcome.result.time, shock_channel(outcome.result, args.channel),
+        result = filter_history(outcome.result, cfc)
+        spectrum = srs(result.time, shock_channel(result, args.channel),
                        srs_frequencies(args.low, args.high, 12), q=args.q)
     except ValueError as exc:
         raise CrossvalError(f"srs: {exc}") from None
     if args.json:
         print(json.dumps({"scenario": scn.name, "engine": args.engine, "channel": args.channel, "q": args.q,
+                          "filter": f"CFC {cfc}" if cfc else "none",
                           "frequencies_hz": spectrum.frequencies.tolist(), "maximax": spectrum.maximax.tolist(),
                           "pseudo_velocity": spectrum.pseudo_velocity.tolist(),
                           "accurate": spectrum.accurate.tolist()}))
     else:
-        print(f"{scn.name} on {args.engine}: maximax SRS of {args.channel}, Q = {args.q:g}")
+        print(f"{scn.name} on {args.engine}: maximax SRS of {args.channel}, Q = {args.q:g}, {filter_text(cfc)}")
         for f, a, ok in zip(spectrum.frequencies, spectrum.maximax, spectrum.accurate):
             print(f"  {f:10.2f} Hz  {a:12.5g} m/s^2{'' if ok else '  (under-sampled)'}")
     return 0
+
+
+def cmd_dbc(args) -> int:
+    """``crossval dbc``: the damage boundary curve of a scenario's critical component, per engine, and (for a drop)
+    its cushion check."""
+    from .studies.dbc import cushion_check, damage_boundary
+
+    names = [n for n in args.engines.split(",") if n]
+    if not names:
+        raise CrossvalError("--engines: name at least one engine, e.g. --engines fem,mujoco")
+    settings = _engine_settings(args, names)
+    durations = None
+    if args.durations:
+        try:
+            durations = [float(v) for v in args.durations.split(",") if v.strip()]
+        except ValueError:
+            raise CrossvalError(f"--durations: expected comma-separated seconds, got {args.durations!r}") from None
+        if len(durations) < 2 or any(not (math.isfinite(t) and t > 0) for t in durations):
+            raise CrossvalError("--durations: at least 2 positive durations [s], e.g. --durations 0.001,0.003,0.01")
+    if not 2 <= args.count <= 200:
+        raise CrossvalError(f"--count: must be in [2, 200], got {args.count}")
+    scn = _load(args)
+    for name in names:
+        ok, why = engines.get(name).availability()
+        if not ok:
+            raise CrossvalError(f"--engines: {name} is not available here ({why})")
+    boundaries, failed = [], False
+    for name in names:
+        boundary = damage_boundary(scn, name, settings.get(name), durations, args.count)
+        failed |= bool(boundary.failures)
+        boundaries.append(boundary)
+    check = None
+    if not scn.excitation.prescribed:
+        reference = names[0]
+        outcome = engines.run_safely(reference, scn, settings.get(reference))
+        if outcome.ok:
+            check = cushion_check(scn, outcome.result, reference, settings.get(reference))
+        else:
+            failed = True
+            log(f"dbc: the cushion check's drop failed on {reference}: {outcome.error}")
+    if args.json:
+        print(json.dumps({"scenario": scn.name, "boundaries": [b.to_json() for b in boundaries],
+                          "cushion_check": check.to_json() if check else None}))
+    else:
+        for b in boundaries:
+            closed = b.closed_form
+            print(f"{scn.name} on {b.engine} ({b.version}, {settings_text(b.settings)}): damage boundary, allowable "
+                  f"{b.allowable / 1e6:g} MPa, {b.wall_time_s:.1f} s")
+            print(f"  {'T [ms]':>9s} {'A_c [m/s^2]':>12s} {'A_c [g]':>8s} {'dv [m/s]':>9s} {'exact modes':>12s}")
+            for p, exact in zip(b.points, closed["peaks"]):
+                text = p.failure or f"{p.peak:12.2f} {p.peak / 9.80665:8.2f} {p.velocity_change:9.4f} {exact:12.2f}"
+                print(f"  {1e3 * p.duration:9.4g} {text}")
+            print(f"  critical acceleration {b.critical_acceleration:.2f} m/s^2 at the longest pulse (closed form, "
+                  f"quasi-static: {closed['critical_acceleration']:.2f}); critical velocity change "
+                  f"{b.critical_velocity_change:.4f} m/s at the shortest (first mode's impulse: "
+                  f"{closed['critical_velocity_change_first_mode']:.4f})")
+        if check:
+            print(f"cushion check ({check.engine}): the drop's equivalent half-sine {check.pulse_peak:.1f} m/s^2, "
+                  f"{1e3 * check.pulse_duration:.3g} ms, dv {check.velocity_change:.3f} m/s; critical peak there "
+                  f"{check.critical_peak:.1f} m/s^2 (textbook margin {100 * check.textbook_margin:+.1f} %); the drop's "
+                  f"own stress {check.direct_stress / 1e6:.1f} MPa (margin {100 * check.direct_margin:+.1f} %), the "
+                  f"equivalent pulse's {check.equivalent_stress / 1e6:.1f} MPa: the methods "
+                  f"{'agree' if check.agree else 'DISAGREE'}, textbook error {100 * check.textbook_error:+.1f} %")
+    return 1 if failed else 0
 
 
 def cmd_baseline(args) -> int:
@@ -344,6 +421,26 @@ def cmd_converge(args) -> int:
     return 0
 
 
+def cmd_scales(args) -> int:
+    """``scales``: every engine at its defaults on the paper's drop rescaled in stiffness, length and mass."""
+    from .studies.scales import CASES, scale_study, select_cases, table_text
+
+    names = None
+    if args.engines:
+        names = [n.strip() for n in args.engines.split(",") if n.strip()]
+        if not names:
+            raise CrossvalError("--engines: expected comma-separated engine names, e.g. --engines fem,exudyn")
+        for name in names:
+            engines.get(name)  # an unknown engine is a usage error (one line, exit 2)
+    cases = select_cases(args.cases) if args.cases else list(CASES)
+    study = scale_study(names, cases, log=log if not args.json else None)
+    if args.json:
+        print(json.dumps(study.to_dict(), indent=1))
+    else:
+        print(table_text(study))
+    return 1 if args.strict and not study.acceptable else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m crossval", description=__doc__)
     parser.add_argument("--models", action="append", metavar="DIR",
@@ -388,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engines", default="ifdm,mujoco,exudyn",
                    help="comma-separated; each is judged against the reference of its kinematics (run too)")
     p.add_argument("--opt", action="append", metavar="ENGINE.KEY=VALUE", help="engine setting, e.g. mujoco.links=14")
+    p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compare)
 
@@ -398,6 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
     p.add_argument("--quick", action="store_true", help="skip the long studies")
     p.add_argument("--workers", type=int, default=None, help="processes for the scenarios (default: cores, <= 4)")
+    p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
     p.set_defaults(func=cmd_all)
 
     p = sub.add_parser("bench", help="wall time per drop for each engine")
@@ -408,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", type=int, default=200, help="sweep size for --sweep")
     p.add_argument("--batch", action="store_true", help="drops per second of the batched fem against single runs")
     p.add_argument("--members", type=int, default=2048, help="batch size for --batch")
+    p.add_argument("--rollout", action="store_true",
+                   help="drops per second of batched mujoco-native (mujoco.rollout, 1 and 2 threads) against single runs")
+    p.add_argument("--rollout-members", type=int, default=16, help="batch size of the rollout lines (--batch, --rollout)")
     p.add_argument("--reliability", action="store_true", help="wall time of a reliability study on 1 and 2 workers")
     p.add_argument("--samples", type=int, default=100_000, help="samples for --reliability")
     p.set_defaults(func=cmd_bench)
@@ -438,6 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--store", default=None, metavar="FILE.jsonl", help="results store; a rerun resumes from it")
     p.add_argument("--csv", default=None)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-batch", action="store_true", help="fem cases one a task (the same records, slower)")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("srs", help="shock response spectrum of one engine's drop")
@@ -448,8 +551,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q", type=float, default=10.0, help="amplification Q = 1 / (2 zeta)")
     p.add_argument("--low", type=float, default=10.0, help="lowest natural frequency [Hz]")
     p.add_argument("--high", type=float, default=10_000.0, help="highest natural frequency [Hz]")
+    p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_srs)
+
+    p = sub.add_parser("dbc", help="damage boundary curve (half-sine pulses) per engine, and the cushion check")
+    scenario_args(p)
+    p.add_argument("--engines", default="fem", help="comma-separated, e.g. fem,mujoco,exudyn (first: cushion check)")
+    p.add_argument("--opt", action="append", metavar="ENGINE.KEY=VALUE", help="engine setting, e.g. mujoco.links=8")
+    p.add_argument("--count", type=int, default=10, help="pulse durations, log-spaced over T1 / 20 .. 10 T1")
+    p.add_argument("--durations", default=None, metavar="T1,T2,...", help="pulse durations [s] instead of --count")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_dbc)
 
     p = sub.add_parser("baseline", help="stored regression baselines: check (exit 1 on drift), update, noise")
     p.add_argument("action", choices=("check", "update", "noise"))
@@ -466,6 +579,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--envelope", action="store_true",
                    help="the ladder over the envelope of the shipped scenarios; picks on the worst case")
     p.set_defaults(func=cmd_converge)
+
+    p = sub.add_parser("scales", help="every engine at its defaults on the paper's drop rescaled 0.01x and 100x in "
+                                      "stiffness, length and mass (issue 12)")
+    p.add_argument("--engines", default=None, help="comma-separated (default: every available engine)")
+    p.add_argument("--cases", default=None,
+                   help="comma-separated case labels or families (paper, stiffness, length, mass, 'beam E x100'); "
+                        "default: all")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 unless every engine passes or refuses in one line on every similar case (on the "
+                        "beam alone 100x stiffer: or fails flagged outside its validated envelope)")
+    p.set_defaults(func=cmd_scales)
     return parser
 
 

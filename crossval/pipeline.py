@@ -57,6 +57,7 @@ class ScenarioRuns:
     drift: dict = field(default_factory=dict)  #: engine -> baseline.Drift of its default run (stored baselines)
     #: engine -> {"main_acc": SRS, "tip_abs_acc": SRS}: maximax shock response spectra (Q = 10)
     spectra: dict = field(default_factory=dict)
+    cfc: int | None = None  #: CFC class of the accelerations in the metrics and the SRS (None: raw)
     pulse: object = None  #: the linear reference's main-body deceleration pulse and its equivalent half-sines
 
     @property
@@ -108,8 +109,9 @@ class EngineRun:
 
 
 def run_engine(scn: Scenario, name: str, settings: dict, uncertainty: bool = True, label: str = "",
-               extras: bool = False) -> EngineRun:
-    """Run one engine on one scenario; a reference also gets its GCI. ``extras``: spectra, modes, drift too."""
+               extras: bool = False, cfc: int | None = None) -> EngineRun:
+    """Run one engine on one scenario; a reference also gets its GCI. ``extras``: spectra (of the accelerations
+    filtered with ``cfc``, if given), modes, drift too."""
     engine = engines.get(name)
     start = time.perf_counter()
     outcome = run_safely(name, scn, settings, settings_errors_fail=True)
@@ -122,7 +124,7 @@ def run_engine(scn: Scenario, name: str, settings: dict, uncertainty: bool = Tru
         except Exception as exc:  # the uncertainty is reported missing, the comparison goes on
             out.uncertainty_error = f"{type(exc).__name__}: {exc}"
     if extras and outcome.ok:
-        out.spectra = spectra_of(outcome.result)
+        out.spectra = spectra_of(outcome.result, cfc=cfc)
         if engine.CAPABILITIES.modes:
             try:
                 out.frequencies = engine.modes(scn, None, 5)
@@ -132,10 +134,11 @@ def run_engine(scn: Scenario, name: str, settings: dict, uncertainty: bool = Tru
     return out
 
 
-def assemble(scn: Scenario, results: dict[str, EngineRun]) -> ScenarioRuns:
-    """The comparisons, the model-form error and the warnings of one scenario from its engines' runs."""
+def assemble(scn: Scenario, results: dict[str, EngineRun], cfc: int | None = None) -> ScenarioRuns:
+    """The comparisons, the model-form error and the warnings of one scenario from its engines' runs; ``cfc``
+    filters the accelerations of both engines of each comparison first."""
     runs = ScenarioRuns(scn, analytic_hz=modal.analytic_frequencies(scn.beam, 5),
-                        main_body=modal.main_body_frequencies(scn), is_paper_beam=_is_paper_beam(scn))
+                        main_body=modal.main_body_frequencies(scn), is_paper_beam=_is_paper_beam(scn), cfc=cfc)
     for name, done in results.items():
         runs.outcomes[name] = done.outcome
         if done.uncertainty is not None:
@@ -184,19 +187,20 @@ def _settings_for(scn: Scenario, name: str, overrides: dict | None, profiles: bo
 
 
 def run_scenario(scn: Scenario, engine_names: list[str], profiles: bool = False, label: str = "",
-                 overrides: dict | None = None, uncertainty: bool = True) -> ScenarioRuns:
+                 overrides: dict | None = None, uncertainty: bool = True, cfc: int | None = None) -> ScenarioRuns:
     """Run ``scn`` on each engine (references first), compare each against the reference of its kinematics.
 
-    ``overrides`` maps an engine to settings overrides; ``uncertainty`` estimates the references' GCI.
+    ``overrides`` maps an engine to settings overrides; ``uncertainty`` estimates the references' GCI; ``cfc``
+    filters the accelerations before the comparison.
     """
     results = {name: run_engine(scn, name, _settings_for(scn, name, overrides, profiles), uncertainty, label)
                for name in _ordered(engine_names)}
-    return assemble(scn, results)
+    return assemble(scn, results, cfc)
 
 
 def _compare(runs: ScenarioRuns, ref, cmp_, key: str, uncertainty=None, full: bool = True) -> PairComparison | None:
     try:
-        return compare(ref, cmp_, runs.scenario.tolerances, uncertainty=uncertainty, full=full)
+        return compare(ref, cmp_, runs.scenario.tolerances, uncertainty=uncertainty, full=full, cfc=runs.cfc)
     except (ValueError, FloatingPointError) as exc:
         runs.comparison_errors[f"{key} vs {ref.engine}"] = str(exc)
         return None
@@ -211,11 +215,11 @@ def _is_paper_beam(scn: Scenario) -> bool:
 
 def _engine_task(task) -> EngineRun:
     """One engine on one scenario with everything the report needs (a worker's job)."""
-    scn, name, settings, label, limits = task
+    scn, name, settings, label, limits, cfc = task
     from .engines.base import set_limits
 
     set_limits(limits["steps"], limits["memory_bytes"])  # the parent's --max-steps / --max-memory
-    return run_engine(scn, name, settings, True, label, extras=True)
+    return run_engine(scn, name, settings, True, label, extras=True, cfc=cfc)
 
 
 def _cost_hint(scn: Scenario, name: str) -> float:
@@ -224,11 +228,11 @@ def _cost_hint(scn: Scenario, name: str) -> float:
 
 
 def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=False, quick=False,
-            workers: int | None = None) -> int:
+            workers: int | None = None, cfc: int | None = None) -> int:
     """Run every scenario on every available engine, compare, write the reports; see ``crossval all``.
 
     ``workers``: processes the scenarios are spread over (default: the machine's cores, at most 4); the report
-    is the same for any count.
+    is the same for any count. ``cfc``: CFC class of the accelerations in the metrics and the SRS (None: raw).
     """
     import os
 
@@ -255,14 +259,14 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
 
     # one task per (scenario, engine), the longest first, so no worker is left with a long drop at the end
     tasks = [(scn, name, _settings_for(scn, name, None, scn.group == "baseline"), f"[{i}/{len(loaded)}] ",
-              dict(LIMITS)) for i, scn in enumerate(loaded, 1) for name in _ordered(runnable)]
+              dict(LIMITS), cfc) for i, scn in enumerate(loaded, 1) for name in _ordered(runnable)]
     order = sorted(range(len(tasks)), key=lambda k: -_cost_hint(tasks[k][0], tasks[k][1]))
     done = parallel_map(_engine_task, [tasks[k] for k in order], workers)
     results: dict[str, dict[str, EngineRun]] = {scn.name: {} for scn in loaded}
     for k, run in sorted(zip(order, done)):
         results[tasks[k][0].name][tasks[k][1]] = run
     for scn in loaded:
-        runset.runs[scn.name] = assemble(scn, results[scn.name])
+        runset.runs[scn.name] = assemble(scn, results[scn.name], cfc)
     runset.paper = paper_study(runset, runnable, quick=quick)
     if not quick:
         from . import studies
@@ -294,13 +298,16 @@ def shock_channel(result, channel: str):
     return result[channel]
 
 
-def spectra_of(result, q: float = 10.0) -> dict | None:
-    """Maximax SRS of a result's main-body and tip accelerations (None if it lacks them or they are too short)."""
+def spectra_of(result, q: float = 10.0, cfc: int | None = None) -> dict | None:
+    """Maximax SRS of a result's main-body and tip accelerations, CFC-filtered first if ``cfc`` is given (None if
+    it lacks them or they are too short or too coarse for the filter)."""
+    from .filters import filter_history
     from .shock import srs
 
     if not (result.provides("main_acc") and result.provides("tip_rel_acc")):
         return None
     try:
+        result = filter_history(result, cfc)
         return {c: srs(result.time, shock_channel(result, c), q=q) for c in SRS_CHANNELS}
     except ValueError:
         return None
@@ -356,7 +363,8 @@ def paper_study(runset: RunSet, runnable, quick: bool = False) -> dict:
     return out
 
 
-def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict], as_json: bool = False) -> int:
+def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict], as_json: bool = False,
+                cfc: int | None = None) -> int:
     """``crossval compare``: each engine against the reference of its kinematics (run too if not listed).
 
     Exit 1 when a verdict fails or an engine fails; 0 otherwise ("undecidable" verdicts do not fail).
@@ -369,7 +377,7 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
     if unknown:
         raise CrossvalError(f"--opt {sorted(unknown)[0]}.KEY=VALUE: engine not in --engines")
     needed = list(dict.fromkeys(engine_names + [engines.reference_for(n) for n in engine_names]))
-    runs = run_scenario(scn, needed, overrides=settings)
+    runs = run_scenario(scn, needed, overrides=settings, cfc=cfc)
     code = 0
     items = []
     for name in engine_names:
@@ -399,7 +407,7 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
     warnings = runs.warnings
     for w in warnings:
         log(w.line())
-    out = {"scenario": scn.name, "comparisons": items,
+    out = {"scenario": scn.name, "filter": f"CFC {cfc}" if cfc else "none", "comparisons": items,
            "uncertainty": {e: {c: u.u for c, u in us.items()} for e, us in runs.uncertainty.items()},
            "model_form": None if runs.model_form is None else {
                c: runs.model_form.channels[c].peak_error for c in COMPARED if c in runs.model_form.channels},
@@ -407,6 +415,9 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
     if as_json:
         print(json.dumps(out))
         return code
+    from .filters import filter_text
+
+    print(f"accelerations: {filter_text(cfc)}")
     for item in items:
         if "error" in item:
             print(f"{item['compared']}: FAILED: {item['error']}")

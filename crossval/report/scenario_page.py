@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engines import REFERENCES
+from ..filters import filter_text
 from ..io import atomic_write_text
 from ..reference.modes import PAPER_TABLE3_HZ
 from ..result import CHANNELS, COMPARED, settings_text
@@ -19,18 +20,25 @@ from .render import (DISPLAY, LABEL, VERDICT, engine_style, markdown_table, perc
 def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) -> list[Path]:
     scn = runs.scenario
     out = [f"# {scn.name}\n\n{scn.description}\n\nScenario file: `{Path(scn.source).name}`"
-           f" · contact: {scn.cushion.contact} · coupling: {scn.coupling}\n"]
+           + (f" · excitation: {scn.excitation.kind}\n" if scn.excitation.prescribed else
+              f" · contact: {scn.cushion.contact} · coupling: {scn.coupling}\n")]
     for w in runs.warnings:
         out.append(f"\n> **Validity ({w.code}, `{w.engine}`):** {w.message}.\n")
     out.append("\n## Parameters\n")
-    out.append(markdown_table(["key", "value"], [
-        ["main_body.mass", f"{scn.main_body.mass:g} kg"], ["cushion.k0", f"{scn.cushion.k0:g} N/m"],
-        ["cushion.e", f"{scn.cushion.e:g} N/m³ ({scn.cushion.e / 1e6:g} N/cm³)"],
+    excitation = scn.excitation
+    if excitation.prescribed:  # a shock machine: the main body's motion is given, the cushion and height unused
+        how = [["excitation", f"{excitation.kind}, peak {excitation.peak:g} m/s² ({excitation.peak / 9.80665:.4g} g), "
+                f"duration {excitation.duration * 1e3:g} ms, velocity change {excitation.velocity_change:.4f} m/s "
+                "(main body's motion prescribed; cushion and drop height not used)"]]
+    else:
+        how = [["main_body.mass", f"{scn.main_body.mass:g} kg"], ["cushion.k0", f"{scn.cushion.k0:g} N/m"],
+               ["cushion.e", f"{scn.cushion.e:g} N/m³ ({scn.cushion.e / 1e6:g} N/cm³)"],
+               ["drop.height", f"{scn.drop.height:g} m (v0 = {scn.drop.impact_velocity:.4f} m/s)"]]
+    out.append(markdown_table(["key", "value"], how + [
         ["beam.length", f"{scn.beam.length:g} m"], ["beam.section", scn.beam.section_text],
         ["beam.density, youngs_modulus", f"{scn.beam.density:g} kg/m³, {scn.beam.youngs_modulus:g} Pa"],
         ["beam.tip_mass", f"{scn.beam.tip_mass:g} kg"],
-        ["drop.height", f"{scn.drop.height:g} m (v0 = {scn.drop.impact_velocity:.4f} m/s)"],
-        ["drop.duration", f"{scn.drop.duration:g} s"],
+        ["drop.duration", f"{scn.drop.duration:g} s (window)"],
         ["gravity during impact", str(scn.drop.gravity_during_impact).lower()],
     ]))
     out.append(_extrema(runs))
@@ -131,7 +139,8 @@ def _model_form(runs) -> str:
 def _errors(runs) -> str:
     out = ["\n## Engine errors against both references (the paper's measure: relative error of the extremum)\n\n"
            "The verdict uses the reference of the engine's own kinematics; the other column shows how much of an "
-           "engine's difference from the other reference is the linear theory's model-form error.\n\n"]
+           "engine's difference from the other reference is the linear theory's model-form error. "
+           f"Accelerations: {filter_text(runs.cfc)}.\n\n"]
     rows = []
     for engine, comparison in runs.comparisons.items():
         other = runs.cross_comparisons.get(engine)
@@ -284,9 +293,9 @@ def _srs_difference(runs, engine: str, channel: str) -> float:
 def _shock(runs, figure_name: str) -> str:
     out = ["\n## Shock response spectra and the equivalent half-sine\n\n"
            f"![SRS](figures/{figure_name})\n\nMaximax absolute-acceleration SRS (Q = 10, 10 Hz-10 kHz at 1/12 "
-           "octave; Smallwood's ramp-invariant filter, equal to pyyeti's srs.srs to 1e-15 in the tests; no CFC "
-           "filter) of the main body's acceleration (the shock the product sees) and of the tip's absolute "
-           "acceleration. Largest relative difference from the reference of each engine's kinematics, over "
+           "octave; Smallwood's ramp-invariant filter, equal to pyyeti's srs.srs to 1e-15 in the tests; "
+           f"accelerations: {filter_text(runs.cfc)}) of the main body's acceleration (the shock the product sees) "
+           "and of the tip's absolute acceleration. Largest relative difference from the reference of each engine's kinematics, over "
            "the frequencies the sampling resolves:\n\n"]
     rows = []
     for engine, spectra in runs.spectra.items():

@@ -333,6 +333,189 @@ def _envelope_markdown(envelopes) -> str:
     return "".join(out)
 
 
+#: the calibration table's measures: (CalibrationRow attribute, label, line style)
+_CALIBRATION_MEASURES = (("static_ratio", "static tip deflection", "-"), ("f1_ratio", "f1", "--"),
+                         ("f2_ratio", "f2", ":"))
+#: below this |EI_eff / EI - 1| a model matches the measure by construction (eigen-solver round-off)
+_MATCHED = 1e-8
+
+
+def _calibration_models(rows) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((r.engine, r.rule) for r in rows))
+
+
+def _calibration_label(engine: str, rule: str) -> str:
+    return f"{engine} {rule}" if engine == "mujoco" else engine
+
+
+def calibration_figure(rows, path: Path) -> Path:
+    """EI_eff / EI against the link count (log x), one line per model and measure; right: |EI_eff / EI - 1|."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for k, (engine, rule) in enumerate(_calibration_models(rows)):
+        picked = sorted((r for r in rows if (r.engine, r.rule) == (engine, rule)), key=lambda r: r.links)
+        links = [r.links for r in picked]
+        color = f"C{k}"
+        for attr, measure, style in _CALIBRATION_MEASURES:
+            ratio = np.array([getattr(r, attr) for r in picked])
+            axes[0].semilogx(links, ratio, style, color=color, marker="o", ms=3)
+            error = np.abs(ratio - 1)
+            if np.any(error > _MATCHED):  # a measure matched by construction is round-off: not drawn
+                axes[1].loglog(links, np.where(error > _MATCHED, error, np.nan), style, color=color, marker="o",
+                               ms=3)
+    axes[0].axhline(1.0, color="k", lw=0.8)
+    axes[0].set_ylabel("EI_eff / EI (1 = Euler-Bernoulli)")
+    axes[1].set_ylabel("|EI_eff / EI - 1| (matched measures left out)")
+    counts = sorted({r.links for r in rows})
+    for ax in axes:
+        ax.set_xlabel("links (chain) / segments (flexcomp cable)")
+        ax.grid(alpha=0.3, which="both")
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
+        ax.set_xticks(counts)
+        ax.set_xticklabels([str(n) for n in counts])
+    handles = [plt.Line2D([], [], color=f"C{k}", marker="o", ms=3, label=_calibration_label(*model))
+               for k, model in enumerate(_calibration_models(rows))]
+    handles += [plt.Line2D([], [], color="k", ls=style, label=f"from {measure}")
+                for _, measure, style in _CALIBRATION_MEASURES]
+    axes[0].legend(handles=handles, fontsize=7, loc="lower right", title="model (colour), measure (line)",
+                   title_fontsize=7)
+    fig.suptitle("MuJoCo beam models: effective bending stiffness from statics (solid), f1 (dashed), f2 (dotted)")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _calibration_markdown(calibration: Mapping, figure_name: str) -> str:
+    rows, beam = calibration["rows"], calibration.get("beam")
+    out = ["\n## MuJoCo stiffness calibration: what bending stiffness a MuJoCo beam really has\n\n"
+           "For each MuJoCo model of the cantilever, the effective bending stiffness EI_eff as a fraction of the "
+           "Euler-Bernoulli EI, measured three ways with the main body fixed: from the static tip deflection "
+           "delta under a tip force P (the model's own stiffness matrix, EI_eff = P L³ / (3 delta)), and from its "
+           "first and second frequencies (tip mass included; at fixed mass f_k scales with sqrt(EI), so "
+           "EI_eff = EI (f_k / f_k,EB)²). `mujoco` is the hinge chain of N links under each stiffness rule (`naive`: "
+           "EI/h at every hinge; `half-root`: 2 EI/h at the clamp; `f1-matched`: the half-root springs times s, "
+           "f1 matched by construction; `f1f2-matched`: plus a rank-one tendon matching f2 as well), "
+           "`mujoco-flex` the 1-D flexcomp cable of N segments (no spring constant, E and r only)"]
+    if beam is not None:
+        out.append(f"; beam of `{calibration.get('scenario', '')}`: E = {beam.youngs_modulus / 1e9:g} GPa, "
+                   f"I = {beam.second_moment:.4g} m⁴, L = {beam.length:g} m, tip mass {beam.tip_mass * 1e3:g} g")
+    out.append(f". {calibration.get('version', '')}; {len(rows)} models in "
+               f"{calibration.get('wall_time_s', math.nan):.2f} s.\n\n![MuJoCo stiffness calibration]"
+               f"(figures/{figure_name})\n\n")
+    table = []
+    for engine, rule in _calibration_models(rows):
+        for r in sorted((r for r in rows if (r.engine, r.rule) == (engine, rule)), key=lambda r: r.links):
+            table.append([f"`{engine}`", f"`{rule}`", r.links, f"{r.static_ratio:.6f}", f"{r.f1_ratio:.6f}",
+                          f"{r.f2_ratio:.6f}", f"{r.f1_hz:.5g}", f"{r.f2_hz:.5g}",
+                          f"{r.stiffness_scale:.6f}" if engine == "mujoco" else "–"])
+    out.append(markdown_table(["engine", "rule", "links N", "EI_eff/EI static", "EI_eff/EI from f1",
+                               "EI_eff/EI from f2", "f1 [Hz]", "f2 [Hz]", "spring scale s"], table))
+    out.append("\n`f1-matched` and `f1f2-matched` reproduce f1 (and f2) by construction: their 1.000000 is the "
+               "eigen-solver's round-off, not a measurement.\n")
+    if calibration.get("answer"):
+        out.append(f"\n**What to set in MuJoCo for a beam of E, I, L.** {calibration['answer']}\n")
+    return "".join(out)
+
+
+def damage_boundary_figure(boundaries, path: Path) -> Path:
+    """Left: each engine's damage boundary (peak vs velocity change) with the exact modal one and its asymptotes;
+    right: each engine's critical peak relative to the exact modal one, against the pulse duration."""
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.6))
+    order = [b.engine for b in boundaries]
+    first = boundaries[0]
+    closed = first.closed_form
+    durations = np.array([p.duration for p in first.points])
+    exact = np.array(closed["peaks"])
+    left.loglog(2 * exact * durations / math.pi, exact / 9.80665, "k--", lw=1, label="exact modes (closed form)")
+    for b in boundaries:
+        found = b.found
+        colour, style = engine_style(b.engine, engines.get(b.engine).CAPABILITIES, order)
+        left.loglog([p.velocity_change for p in found], [p.peak / 9.80665 for p in found], color=colour,
+                    ls=style, marker="o", ms=3, label=f"{b.engine}")
+        peaks = {p.duration: p.peak for p in found}
+        ratio = [(t / b.first_period, peaks[t] / e - 1) for t, e in zip(durations, exact) if t in peaks]
+        if ratio:
+            right.semilogx(*zip(*ratio), color=colour, ls=style, marker="o", ms=3, label=b.engine)
+    left.axhline(closed["critical_acceleration"] / 9.80665, color="0.5", ls=":", lw=1)
+    left.axvline(closed["critical_velocity_change_first_mode"], color="0.5", ls=":", lw=1)
+    left.set_xlabel("velocity change [m/s]")
+    left.set_ylabel("critical peak acceleration [g]")
+    left.set_title("damage boundary (half-sine): damage above and right of the curve", fontsize=9)
+    left.legend(fontsize=7)
+    right.axhline(0.0, color="k", lw=0.8)
+    right.set_xlabel("pulse duration / first beam period")
+    right.set_ylabel("critical peak / exact modal one - 1")
+    right.set_title("each engine against the closed form (undamped)", fontsize=9)
+    right.legend(fontsize=7)
+    fig.suptitle(f"{first.scenario}: damage boundary of the critical component (allowable "
+                 f"{first.allowable / 1e6:.0f} MPa); dotted: critical acceleration and first-mode velocity change",
+                 fontsize=9)
+    return save_figure(fig, path)
+
+
+def _damage_boundary_markdown(boundaries, checks, figure_name: str) -> str:
+    first = boundaries[0]
+    closed = first.closed_form
+    out = [f"\n## Damage boundary curves (ASTM D3332, half-sine pulses)\n\n![damage boundary](figures/{figure_name})\n\n"
+           f"The product of `{first.scenario}` on a shock machine (`excitation.kind = \"half-sine\"`: the main body's "
+           f"motion prescribed, the cushion unused). For each of {len(first.points)} pulse durations from "
+           f"{first.points[0].duration * 1e3:.3g} to {first.points[-1].duration * 1e3:.3g} ms (T1 / 20 to 10 T1, T1 = "
+           f"{first.first_period * 1e3:.3g} ms the first beam period) the peak at which the largest root stress "
+           f"reaches the allowable {first.allowable / 1e6:.0f} MPa, by the secant method to 1e-4 of the stress. "
+           f"Closed forms from the exact modes: critical acceleration (quasi-static, every mode) "
+           f"{closed['critical_acceleration']:.1f} m/s² = {closed['critical_acceleration'] / 9.80665:.1f} g; the first "
+           f"mode's critical velocity change (impulse) {closed['critical_velocity_change_first_mode']:.3f} m/s. Between "
+           "them the half-sine boundary dips below the critical acceleration (the half-sine's largest shock "
+           "amplification is 1.77), and below ~T1 / 10 the higher modes take the boundary under the first mode's "
+           "velocity change: an Euler-Bernoulli clamp has no finite critical velocity change for an ideal impulse, "
+           "so the shortest pulse is where it is read. The dashed curve is the exact modal boundary "
+           f"({closed['modes']} modes, each in closed form{', undamped' if closed.get('undamped') else ''}).\n\n"]
+    rows = []
+    for b in boundaries:
+        exact = dict(zip([p.duration for p in first.points], closed["peaks"]))
+        worst = max((abs(p.peak / exact[p.duration] - 1) for p in b.found if p.duration in exact), default=math.nan)
+        runs = sum(p.evaluations for p in b.points)
+        rows.append([f"`{b.engine}`", b.version, f"`{settings_text(_short(b.settings))}`",
+                     f"{b.critical_acceleration:.1f} ({b.critical_acceleration / 9.80665:.1f} g)",
+                     f"{b.critical_velocity_change:.3f}", _pct(worst), f"{runs} runs, {b.wall_time_s:.1f} s",
+                     "; ".join(b.failures) or "–"])
+    out.append(markdown_table(["engine", "version", "settings", "critical acceleration, longest pulse [m/s²]",
+                               "critical velocity change, shortest pulse [m/s]", "worst |diff| from exact modes",
+                               "cost", "failures"], rows))
+    out.append("\nSettings: the reference at its defaults; each simulator at its cheapest settings that met 1 % on "
+               "the three peaks over the quick envelope of drops (the table above), else its defaults.\n")
+    if checks:
+        out.append("\n## Cushion check: the drop's equivalent half-sine on the damage boundary, beside the drop "
+                   "itself\n\nThe textbook way to choose a cushion: replace the main body's deceleration pulse by "
+                   "the half-sine of the same peak and velocity change and read the damage boundary at its duration "
+                   f"(safe if the peak is below the critical peak there). Engine `{checks[0].engine}` for both. "
+                   "Textbook error: the equivalent half-sine's peak root stress over the drop's own, minus 1 "
+                   "(negative: the textbook method underestimates the stress, unsafe).\n\n")
+        rows = []
+        for c in checks:
+            verdict = ("agree" if c.agree else "**disagree**")
+            rows.append([c.scenario, f"{c.pulse_peak:.1f}", f"{c.pulse_duration * 1e3:.2f}",
+                         f"{c.velocity_change:.3f}", f"{c.critical_peak:.1f}", f"{100 * c.textbook_margin:+.1f} %",
+                         f"{c.direct_stress / 1e6:.1f}", f"{100 * c.direct_margin:+.1f} %",
+                         f"{c.equivalent_stress / 1e6:.1f}",
+                         (f"**{100 * c.textbook_error:+.1f} %**" if c.textbook_error < 0
+                          else f"{100 * c.textbook_error:+.1f} %"), verdict + ("" if c.complete else
+                                                                                " (pulse cut by the window)")])
+        out.append(markdown_table(["drop", "peak [m/s²]", "equivalent T [ms]", "Δv [m/s]", "critical peak at T [m/s²]",
+                                   "textbook margin", "drop's stress [MPa]", "direct margin",
+                                   "equivalent pulse's stress [MPa]", "textbook error", "verdicts"], rows))
+        unsafe = [c for c in checks if c.textbook_error < 0]
+        worst = min(checks, key=lambda c: c.textbook_error)
+        out.append(f"\nThe two methods agree on {sum(c.agree for c in checks)} of {len(checks)} drops. "
+                   + (f"The textbook method underestimates the stress on {len(unsafe)} "
+                      f"({', '.join(c.scenario for c in unsafe)}), worst `{worst.scenario}` by "
+                      f"{-100 * worst.textbook_error:.1f} %: its pulse is not a half-sine (shape factor), so the "
+                      "same peak and velocity change load the beam differently. "
+                      if unsafe else "It overestimates the stress on every drop here (conservative). ")
+                   + "On the others the half-sine overestimates: it is conservative by the margins above.\n")
+    return "".join(out)
+
+
 def write_studies_page(runset, folder, figures) -> list[Path]:
     """Write ``studies.md`` and its figures from ``runset.studies``; return the paths."""
     folder, figures = Path(folder), Path(figures)
@@ -393,6 +576,18 @@ def write_studies_page(runset, folder, figures) -> list[Path]:
         path = physical_drop_figure(phys, figures / f"{phys.scenario}_vs_paper.png")
         written.append(path)
         out.append(_physical_drop_markdown(phys, path.name))
+
+    boundaries = data.get("damage_boundary") or []
+    if boundaries:
+        path = damage_boundary_figure(boundaries, figures / f"{boundaries[0].scenario}_damage_boundary.png")
+        written.append(path)
+        out.append(_damage_boundary_markdown(boundaries, data.get("cushion_check") or [], path.name))
+
+    calibration = data.get("calibration")
+    if calibration and calibration.get("rows"):
+        path = calibration_figure(calibration["rows"], figures / "mujoco_stiffness_calibration.png")
+        written.append(path)
+        out.append(_calibration_markdown(calibration, path.name))
     page = folder / "studies.md"
     atomic_write_text(page, "".join(out))
     return written + [page]

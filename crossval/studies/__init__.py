@@ -19,12 +19,17 @@ import time
 from typing import Any, Sequence
 
 from .. import engines, scenario as scenario_mod
+from ..errors import CrossvalError
 from ..runtime import log as log_stderr
 from ..runtime import parallel_map
 from ..scenario import Scenario
 from .common import BISECTION_XTOL, CHEAP_DROP_S, REFERENCE_ENGINE, THRESHOLDS, Reference, reference_solution
 from .convergence import (ConvergenceStudy, LadderPoint, ObservedOrder, convergence_study, generic_ladder,
                           ladder_for, observed_orders, pareto_front, recommend)
+from .dbc import DEFAULT_ENGINES as DBC_ENGINES
+from .dbc import (BoundaryPoint, CushionCheck, DamageBoundary, cushion_check, damage_boundary, default_durations,
+                  first_mode_guess)
+from .dbc import pulse_scenario as boundary_pulse
 from .envelope import ENVELOPE, QUICK_ENVELOPE, EnvelopeStudy, envelope_scenarios, envelope_study
 from .design import (CRITICAL_BRACKETS, CriticalValue, DamageMap, critical_value, critical_values, damage_map,
                      peak_root_stress)
@@ -59,6 +64,52 @@ def _safe_envelope(task):
         return _envelope_task(task)
     except Exception as exc:  # noqa: BLE001 - reported by the caller
         return f"{type(exc).__name__}: {exc}"
+
+
+def _boundary_task(task):
+    kind, scn, engine, settings, history = task
+    try:
+        if kind == "boundary":
+            return damage_boundary(scn, engine, settings)
+        if history is None or history.engine != engine:
+            history = engines.get(engine).run(scn, settings)
+        return cushion_check(scn, history, engine, settings)
+    except Exception as exc:  # noqa: BLE001 - one failing curve or check is reported, the others go on
+        return f"{scn.name} {engine}: {type(exc).__name__}: {exc}"
+
+
+def _damage_boundaries(base: Scenario, loaded: Sequence[Scenario], runnable: Sequence[str], envelopes: dict,
+                       runset, workers: int, log) -> dict:
+    """The baseline product's damage boundary by the reference and one model per simulator (each at its cheapest
+    settings that met 1 % over the quick envelope, else its defaults), and every drop's cushion check (reference)."""
+    def cheapest(engine):
+        """The envelope's cheapest 1 % settings if they resolve the boundary's shortest pulse, else the defaults."""
+        best = envelopes.get(engine).recommendations.get(THRESHOLDS[0]) if engine in envelopes else None
+        if best is None or engine == REFERENCE_ENGINE:
+            return {}
+        shortest = float(default_durations(base)[0])
+        try:
+            pulse = boundary_pulse(base, first_mode_guess(base, shortest), shortest)
+            engines.get(engine).validate(pulse, engines.get(engine).resolve_settings(pulse, best.settings))
+        except CrossvalError as exc:
+            log(f"studies: damage boundary of {engine} at its defaults: its cheapest 1 % settings "
+                f"{dict(best.settings)} do not run the shortest pulse ({exc})")
+            return {}
+        return dict(best.settings)
+
+    tasks = [("boundary", base, e, cheapest(e), None) for e in DBC_ENGINES if e in runnable]
+    runs = getattr(runset, "runs", None) or {}
+    for scn in loaded:
+        if not scn.excitation.prescribed:
+            reference = getattr(runs.get(scn.name), "reference", None)
+            tasks.append(("check", scn, REFERENCE_ENGINE, {}, reference))
+    boundaries, checks = [], []
+    for task, result in zip(tasks, parallel_map(_boundary_task, tasks, workers)):
+        if isinstance(result, str):
+            log(f"studies: {task[0]} failed: {result}")
+        else:
+            (boundaries if task[0] == "boundary" else checks).append(result)
+    return {"damage_boundary": boundaries, "cushion_check": checks}
 
 
 def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=None, log=log_stderr,
@@ -124,6 +175,29 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
     except Exception as exc:
         log(f"studies: physical drop failed: {type(exc).__name__}: {exc}")
     timings["physical_drop"] = time.perf_counter() - tic
+
+    tic = time.perf_counter()
+    boundary = _damage_boundaries(base, loaded, runnable, envelopes, runset, workers, log)
+    out.update(boundary)
+    timings["damage_boundary"] = time.perf_counter() - tic
+    log(f"studies: damage boundary curves ({', '.join(b.engine for b in boundary['damage_boundary'])}) and "
+        f"{len(boundary['cushion_check'])} cushion checks in {timings['damage_boundary']:.1f} s")
+
+    tic = time.perf_counter()
+    chain, cable = "mujoco" in runnable, "mujoco-flex" in runnable
+    if chain or cable:  # the MuJoCo stiffness calibration table: eigen-solves and static solves, < 1 s
+        try:
+            from .calibration import CHAIN_RULES, calibration_answer, calibration_table
+
+            rows = calibration_table(base, rules=CHAIN_RULES if chain else (), flex=cable)
+            out["calibration"] = {"scenario": base.name, "beam": base.beam, "rows": rows,
+                                  "answer": calibration_answer(rows),
+                                  "version": engines.get("mujoco" if chain else "mujoco-flex").availability()[1],
+                                  "wall_time_s": time.perf_counter() - tic}
+        except Exception as exc:
+            log(f"studies: MuJoCo calibration table failed: {type(exc).__name__}: {exc}")
+        timings["calibration"] = time.perf_counter() - tic
+        log(f"studies: MuJoCo stiffness calibration table in {timings['calibration']:.1f} s")
     timings["total"] = time.perf_counter() - start
     out["timings"] = timings
     log(f"studies: physical drop in {timings['physical_drop']:.1f} s; all studies {timings['total']:.1f} s")
@@ -136,5 +210,5 @@ __all__ = [
     "critical_value", "critical_values", "DamageMap", "damage_map", "PhysicalDropStudy", "physical_drop_study",
     "SweepCase", "SweepResult", "run_case", "run_sweep", "load_store", "parse_grid", "sweep_cli", "sweep_benchmark",
     "quick_studies", "generic_ladder", "ladder_for", "peak_root_stress", "ENVELOPE", "EnvelopeStudy",
-    "envelope_study",
+    "envelope_study", "DamageBoundary", "BoundaryPoint", "damage_boundary", "CushionCheck", "cushion_check",
 ]

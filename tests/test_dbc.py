@@ -1,0 +1,81 @@
+"""Damage boundary curves and the cushion check (``crossval/studies/dbc.py``), against closed forms."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from crossval import engines, scenario
+from crossval.reference import modes
+from crossval.studies import dbc
+
+BASE = scenario.load("hao_chen_2015")
+BEAM = BASE.beam
+
+
+def test_asymptotes_are_the_static_and_the_first_mode_impulse():
+    closed = dbc.closed_form_asymptotes(BEAM, BEAM.allowable_stress)
+    static = (BEAM.mass_per_length * BEAM.length**2 / 2 + BEAM.tip_mass * BEAM.length) * BEAM.fibre_distance \
+        / BEAM.second_moment
+    assert closed["critical_acceleration"] == pytest.approx(BEAM.allowable_stress / static, rel=1e-12)
+    # first mode alone: static critical acceleration of mode 1, over omega_1 (an impulse dv gives q = g dv / omega)
+    m = modes.analytic_modes(BEAM, 1)
+    first_static = m["gain"][0] * BEAM.youngs_modulus * BEAM.fibre_distance * m["root_curvature"][0] / m["omega"][0]**2
+    assert closed["critical_velocity_change_first_mode"] == pytest.approx(
+        BEAM.allowable_stress / first_static / m["omega"][0], rel=1e-12)
+
+
+def test_fem_boundary_matches_the_exact_modal_boundary():
+    """fem's critical peaks against the 40-mode closed form at 6 durations: within 5e-4, the 16-element mesh's
+    error on the higher modes that the shortest pulses excite (measured 2.9e-4 at T1 / 20, 3.4e-5 with 32
+    elements: it converges to the closed form), plus the root finder's 1e-4 on the stress."""
+    boundary = dbc.damage_boundary(BASE, "fem", count=6)
+    assert not boundary.failures
+    exact = np.array(boundary.closed_form["peaks"])
+    found = np.array([p.peak for p in boundary.points])
+    np.testing.assert_allclose(found, exact, rtol=5e-4)
+    for p in boundary.points:
+        assert p.stress == pytest.approx(BEAM.allowable_stress, rel=dbc.STRESS_RTOL)
+        assert p.velocity_change == pytest.approx(2 * p.peak * p.duration / math.pi, rel=1e-12)
+        assert p.evaluations <= 4  # linear: the secant's first step is the root
+    # long pulses approach the static critical acceleration from below (shock amplification > 1, -> 1)
+    closed = boundary.closed_form
+    assert boundary.critical_acceleration < closed["critical_acceleration"]
+    assert boundary.critical_acceleration > 0.9 * closed["critical_acceleration"]
+    # the half-sine boundary dips below the critical acceleration by the largest shock amplification, ~1.77
+    assert min(found) < closed["critical_acceleration"] / 1.5
+
+
+def test_cushion_check_compares_the_equivalent_pulse_with_the_drop():
+    drop = engines.get("fem").run(BASE)
+    check = dbc.cushion_check(BASE, drop)
+    assert check.complete
+    assert check.direct_stress == pytest.approx(drop.peak("root_stress").abs, rel=1e-12)
+    # linear beam: the margin on the boundary and the equivalent pulse's stress say the same thing
+    assert check.critical_peak / check.pulse_peak == pytest.approx(BEAM.allowable_stress / check.equivalent_stress,
+                                                                   rel=2 * dbc.STRESS_RTOL)
+    assert check.velocity_change == pytest.approx(2 * check.pulse_peak * check.pulse_duration / math.pi, rel=1e-12)
+
+
+def test_a_prescribed_pulse_has_no_cushion_check():
+    pulse = scenario.load("shock_half_sine")
+    with pytest.raises(Exception, match="cushion check needs a drop"):
+        dbc.cushion_check(pulse, engines.get("fem").run(pulse))
+
+
+def test_dbc_cli_json():
+    out = subprocess.run([sys.executable, "-m", "crossval", "dbc", "hao_chen_2015", "--count", "3", "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    boundary = data["boundaries"][0]
+    assert boundary["engine"] == "fem" and len(boundary["points"]) == 3
+    assert data["cushion_check"]["scenario"] == "hao_chen_2015"
+    bad = subprocess.run([sys.executable, "-m", "crossval", "dbc", "hao_chen_2015", "--durations", "x"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--durations" in bad.stderr
