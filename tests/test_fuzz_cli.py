@@ -1,6 +1,6 @@
 """Property-based tests of the command line and the scenario loader (hypothesis).
 
-Generated command lines (``list``, ``run``, ``modes``, ``compare``, ``sweep``; random ``--set`` keys from
+Generated command lines (``list``, ``run``, ``modes``, ``compare``, ``sweep``, ``srs``, ``dbc``; random ``--set`` keys from
 :func:`crossval.scenario.known_keys` and garbage, ``--opt`` settings of every engine and garbage, flags, numbers:
 0, negatives, huge, NaN, inf, 400-digit integers) run through :func:`crossval.cli.main` in this process. The
 promise: no exception escapes, the code is 0, 1 or 2, no traceback is printed, and an exit-2 error is one line
@@ -49,7 +49,8 @@ SCENARIO_KEYS = scenario.known_keys() + ["foo", "beam", "beam.", ".x", "beam.len
                                          "engines.fem.dt", "engines.nope.x", "tolerances", "tolerances.x.y", "name"]
 ENGINE_NAMES = engines.names() + ["nope", "", "FEM", "fem,fem"]
 SETTING_KEYS = sorted({k for n in engines.names() for k in getattr(engines.get(n), "SETTINGS", {})}) + ["bogus", ""]
-SCENARIOS = ["hao_chen_2015"] * 12 + ["tip_mass_30g", "unilateral_baseline", "damped_drop", "nope", "../etc/passwd",
+SCENARIOS = ["hao_chen_2015"] * 12 + ["tip_mass_30g", "unilateral_baseline", "damped_drop", "shock_half_sine",
+                                     "shock_half_sine", "nope", "../etc/passwd",
                                      "/nonexistent.toml", "", "{tmp}/garbage.toml", "{tmp}"]
 
 
@@ -112,6 +113,10 @@ def _valid_base(draw, command: str) -> list[str]:
         return ["modes", scn, "--count", draw(st.sampled_from(["1", "3", "5"]))]
     if command == "compare":
         return ["compare", scn, "--engines", draw(st.sampled_from(["fem", "ifdm", "fem,ifdm"]))]
+    if command == "srs":
+        return ["srs", scn, "--engine", "fem", "--opt", "n_elements=4", "--opt", "dt=4e-5"]
+    if command == "dbc":
+        return ["dbc", scn, "--engines", "fem", "--count", "2", "--opt", "fem.n_elements=4"]
     store = draw(st.sampled_from([[], ["--store", "{tmp}/s.jsonl"]]))
     return ["sweep", scn, "--grid", draw(st.sampled_from(["drop.height=0.5,1.0", "drop.height=0.3:1.5:2",
                                                           "cushion.contact=bilateral,unilateral"])),
@@ -121,7 +126,8 @@ def _valid_base(draw, command: str) -> list[str]:
 def _mutation(draw, command: str) -> list[str]:
     kinds = {"list": ["flag", "global"], "run": ["set", "set", "opt", "opt", "flag", "path", "engine"],
              "modes": ["set", "opt", "flag", "engine", "count", "count"], "compare": ["set", "opt", "opt", "engine"],
-             "sweep": ["set", "opt", "grid", "grid", "path", "engine", "workers", "executor", "flag"]}[command]
+             "sweep": ["set", "opt", "grid", "grid", "path", "engine", "workers", "executor", "flag"],
+             "srs": ["set", "opt", "cfc", "cfc", "flag"], "dbc": ["set", "count", "durations", "engine", "flag"]}[command]
     kind = draw(st.sampled_from(kinds + ["set", "flag", "global"] if command != "list" else kinds))
     if kind == "set":
         return ["--set", draw(_pair(SCENARIO_KEYS))]
@@ -136,8 +142,13 @@ def _mutation(draw, command: str) -> list[str]:
     if kind == "path":
         option = "--store" if command == "sweep" and draw(st.booleans()) else "--csv"
         return [option, draw(PATHS)]
+    if kind == "cfc":
+        return ["--cfc", draw(st.sampled_from(["60", "180", "600", "1000", "0", "-1", "7", "abc", "1e3", ""]))]
+    if kind == "durations":
+        return ["--durations", draw(st.sampled_from(["0.001,0.003", "0.001", "0,1", "-1,2", "x", "1e-300,1e-299",
+                                                     "0.001,nan", "", "1e9,2e9", "0.002,0.004,0.008"]))]
     if kind == "engine":
-        return ["--engines" if command == "compare" else "--engine",
+        return ["--engines" if command in ("compare", "dbc") else "--engine",
                 draw(st.sampled_from(ENGINE_NAMES + ["fem,nope", ",", "fem,,ifdm"]))]
     if kind == "count":
         return ["--count", draw(st.sampled_from(["0", "-1", "1", "30", "1000000", "1e3", "abc", "nan", ""]))]
@@ -158,7 +169,7 @@ def _mutation(draw, command: str) -> list[str]:
 @st.composite
 def command_lines(draw):
     """A valid, cheap command line with 0-3 mutations: garbage keys/values, flags, paths, engines, numbers."""
-    command = draw(st.sampled_from(["list", "run", "run", "modes", "compare", "sweep", "sweep"]))
+    command = draw(st.sampled_from(["list", "run", "run", "modes", "compare", "sweep", "sweep", "srs", "dbc"]))
     argv = list(CHEAP)
     if draw(st.integers(0, 9)) == 0:  # a bad global option, where it takes effect
         argv += list(draw(BAD_GLOBAL))
@@ -245,7 +256,7 @@ def test_generated_command_lines_never_escape(argv):
     with _workspace() as tmp:
         argv = [a.replace("{tmp}", tmp) for a in argv]
         code, out, err = _run(argv)
-        command = next((a for a in argv if a in ("list", "run", "modes", "compare", "sweep")), "usage")
+        command = next((a for a in argv if a in ("list", "run", "modes", "compare", "sweep", "srs", "dbc")), "usage")
         event(f"{command} exit {code}")
         if code == 2 and os.environ.get("CROSSVAL_FUZZ_SHOW"):
             event(err.strip().splitlines()[-1][:60] if err.strip() else "no message")
