@@ -41,14 +41,12 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy import optimize
 
 from .. import engines
 from ..errors import CrossvalError
 from ..reference import modes
 from ..result import jsonable
 from ..scenario import Scenario
-from ..shock import equivalent_half_sine, half_sine_srs_undamped
 from .common import REFERENCE_ENGINE, engine_version
 
 #: the engines of the studies page's damage boundaries: the reference and one model per simulator
@@ -187,6 +185,8 @@ def _closed_form_boundary(beam, allowable: float, durations: tuple, count: int) 
 def first_mode_guess(scn: Scenario, duration: float) -> float:
     """``A_c(T)`` of the first mode alone: the allowable over the static stress times the half-sine's shock
     amplification at f1 (closed-form undamped SRS)."""
+    from ..shock import half_sine_srs_undamped  # scipy.signal: imported where used (worker start-up)
+
     f1 = float(modes.analytic_frequencies(scn.beam, 1)[0])
     amplification = float(half_sine_srs_undamped([f1], 1.0, duration).maximax[0])
     return scn.beam.allowable_stress / (static_stress_per_acceleration(scn.beam) * amplification)
@@ -195,6 +195,8 @@ def first_mode_guess(scn: Scenario, duration: float) -> float:
 def critical_peak(scn: Scenario, engine: str, duration: float, settings: Mapping[str, Any] | None = None,
                   rtol: float = STRESS_RTOL) -> BoundaryPoint:
     """The half-sine peak at ``duration`` at which the engine's peak |root stress| reaches the allowable."""
+    from scipy import optimize
+
     allowable = scn.beam.allowable_stress
     runner = engines.get(engine)
     seen: dict[float, float] = {}
@@ -281,6 +283,8 @@ def cushion_check(drop: Scenario, history, engine: str = REFERENCE_ENGINE,
                   settings: Mapping[str, Any] | None = None) -> CushionCheck:
     """Lay ``drop``'s equivalent half-sine (from the main-body acceleration of ``history``, that engine's run of
     the drop) on the damage boundary at its duration, beside the drop's own peak root stress."""
+    from ..shock import equivalent_half_sine
+
     if drop.excitation.prescribed:
         raise CrossvalError(f"{drop.name}: a cushion check needs a drop, not a prescribed pulse")
     pulse = equivalent_half_sine(history.time, history.channels["main_acc"])
