@@ -79,3 +79,21 @@ def test_dbc_cli_json():
     bad = subprocess.run([sys.executable, "-m", "crossval", "dbc", "hao_chen_2015", "--durations", "x"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--durations" in bad.stderr
+
+
+def test_reliability_of_an_uncertain_pulse_agrees_with_the_damage_boundary():
+    """A pulse whose peak is uncertain, normal(1.1 A_c, 0.2 A_c) at a fixed duration: the linear beam's stress is
+    proportional to the peak, so P(stress > allowable) = P(peak > A_c(T)) exactly, with A_c(T) from the damage
+    boundary; the Monte Carlo estimate's 95 % interval must cover it (seeded, so the check is deterministic)."""
+    from scipy import stats
+
+    from crossval.studies.reliability import reliability
+
+    pulse = scenario.load("shock_half_sine")
+    critical = dbc.critical_peak(pulse, "fem", pulse.excitation.duration).peak
+    loc, scale = 1.1 * critical, 0.2 * critical
+    spec = {"excitation.peak": {"dist": "norm", "loc": loc, "scale": scale}}
+    result = reliability(pulse, spec, 200, method="monte-carlo", seed=3)
+    exact = float(stats.norm.sf(critical, loc, scale))
+    assert result.ci95[0] <= exact <= result.ci95[1]
+    assert result.importance["excitation.peak"]["spearman"] > 0.99  # monotone in the peak: rank correlation 1

@@ -58,7 +58,7 @@ from scipy import linalg, optimize, stats
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError, ScenarioError
 from ..result import jsonable
-from ..scenario import Beam, Cushion, Drop, MainBody, Scenario
+from ..scenario import Beam, Cushion, Drop, Excitation, MainBody, Scenario
 from . import batch as batch_mod
 from .common import REFERENCE_ENGINE
 
@@ -79,7 +79,7 @@ Z95 = float(stats.norm.ppf(0.975))
 #: probability underflows and F^-1 would return the support's end (inf)
 NORMAL_SCORE_LIMIT = 37.5
 #: the scenario's numeric sections (only numbers can be uncertain)
-_NUMERIC_SECTIONS = {"main_body": MainBody, "cushion": Cushion, "beam": Beam, "drop": Drop}
+_NUMERIC_SECTIONS = {"main_body": MainBody, "cushion": Cushion, "beam": Beam, "drop": Drop, "excitation": Excitation}
 
 
 # ============================================================================================== the [uncertain] table
