@@ -31,10 +31,7 @@ def auto_time_step(scenario, per_beam_period: int = STEPS_PER_BEAM_PERIOD,
     """A step resolving the first beam period and the main-body period (1.0e-5 s at the baseline), or a prescribed
     pulse's duration by ``STEPS_PER_PULSE``."""
     f1 = modal.analytic_frequencies(scenario.beam, 1)[0]
-    if scenario.excitation.prescribed:
-        return min(1.0 / (f1 * per_beam_period), scenario.excitation.duration / STEPS_PER_PULSE)
-    f_main = modal.main_body_frequencies(scenario)["exact_hz"]
-    return min(1.0 / (f1 * per_beam_period), 1.0 / (f_main * per_main_period))
+    return min(1.0 / (f1 * per_beam_period), modal.main_motion_step(scenario, per_main_period, STEPS_PER_PULSE))
 
 
 def check_mesh(engine: str, nodes_key: str, nodes: int) -> None:

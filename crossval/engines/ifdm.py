@@ -51,10 +51,8 @@ def ifdm_time_step(scenario) -> float:
 
     omega1 = 2 * math.pi * modal.analytic_frequencies(scenario.beam, 1)[0]
     unit = time_unit(scenario)
-    if scenario.excitation.prescribed:  # no Runge-Kutta main body: the pulse is resolved as fem resolves it
-        main = scenario.excitation.duration / STEPS_PER_PULSE
-    else:
-        main = 1.0 / (modal.main_body_frequencies(scenario)["exact_hz"] * STEPS_PER_MAIN_PERIOD)
+    # a prescribed pulse has no Runge-Kutta main body: it is resolved as fem resolves it
+    main = modal.main_motion_step(scenario, STEPS_PER_MAIN_PERIOD, STEPS_PER_PULSE)
     return min(2 * IFDM_DAMPING_RATE / (unit * omega1**2), IFDM_MAX_STEP * unit, main)
 
 

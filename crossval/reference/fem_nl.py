@@ -820,7 +820,4 @@ def auto_time_step(scenario, per_beam_period: int = STEPS_PER_BEAM_PERIOD,
     """Default step: resolves the first beam period and the main-body (Duffing) period (measured), or a prescribed
     pulse's duration by ``STEPS_PER_PULSE``."""
     f1 = modal.analytic_frequencies(scenario.beam, 1)[0]
-    if scenario.excitation.prescribed:
-        return min(1.0 / (f1 * per_beam_period), scenario.excitation.duration / STEPS_PER_PULSE)
-    f_main = modal.main_body_frequencies(scenario)["exact_hz"]
-    return min(1.0 / (f1 * per_beam_period), 1.0 / (f_main * per_main_period))
+    return min(1.0 / (f1 * per_beam_period), modal.main_motion_step(scenario, per_main_period, STEPS_PER_PULSE))

@@ -67,6 +67,17 @@ def duffing_period_exact(mass: float, k0: float, e: float, velocity: float) -> f
     return 4.0 * value
 
 
+def main_motion_step(scenario, per_main_period: float, per_pulse: float) -> float:
+    """The step [s] that resolves the main body's motion: its (Duffing) period at the drop's energy by
+    ``per_main_period`` steps, or a prescribed pulse's duration by ``per_pulse`` (its own frequency, 1 / (2 T), is
+    not what a known smooth force needs). Every in-house solver's automatic step is the smaller of this and its
+    beam criterion."""
+    excitation = getattr(scenario, "excitation", None)
+    if excitation is not None and excitation.prescribed:
+        return excitation.duration / per_pulse
+    return 1.0 / (main_body_frequencies(scenario)["exact_hz"] * per_main_period)
+
+
 def duffing_frequency_harmonic_balance(mass: float, k0: float, e: float, velocity: float) -> float:
     """First-order harmonic balance (= first-order VIM) frequency [Hz]: omega^2 = (k0 + 3/4 e A^2) / m."""
     amp = duffing_amplitude(mass, k0, e, velocity)

@@ -56,8 +56,8 @@ from ...reference.fem import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
-from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range,
-                     check_finite, exudyn, node_channels, quiet)
+from .common import (SOLVER_SETTINGS, STORED, ExudynBase, check_curve_range, check_finite, exudyn, mount_beam,
+                     node_channels, node_sensors, quiet)
 
 
 #: the coordinates of a ``NodePoint2DSlope1``: position (x, y), then the slope vector (x_x, y_x)
@@ -166,7 +166,7 @@ class ExudynEngine(ExudynBase):
 def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     """Assemble the cable-on-main-body system; return it and the user-function kind actually used."""
     from exudyn.beams import GenerateBeamElementsAlongLine
-    from exudyn.itemInterface import Cable2D, MassPoint2D, SensorBody, SensorNode, SensorObject
+    from exudyn.itemInterface import Cable2D, SensorBody, SensorObject
 
     beam, drop = scenario.beam, scenario.drop
     factor = main_body_factor(scenario)
@@ -188,23 +188,10 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     nodes = line["nodes"]
     root, tip = nodes[0], nodes[-1]
     slope_clamp = line["constraintObjects"][CLAMP.index(SLOPE_Y)]
-    for node in nodes:  # the helper leaves them at rest
-        mbs.SetNodeParameter(node, "initialVelocities", [0.0, scenario.initial_velocity, 0.0, 0.0])
-    # point masses on the existing beam nodes (mbs.CreateMassPoint would add a node of its own)
-    masses = [mbs.AddObject(MassPoint2D(nodeNumber=root, mass=scenario.main_body.mass * factor))]
-    if beam.tip_mass > 0:
-        masses.append(mbs.AddObject(MassPoint2D(nodeNumber=tip, mass=beam.tip_mass)))
-    if drop.gravity_during_impact:
-        add_mass_loads(mbs, masses, gravity)
-    user_function, kind = add_cushion(mbs, root, Y, scenario, settings["user_function"], factor)
+    user_function, kind = mount_beam(mbs, nodes, 4, scenario, settings, factor, gravity)
 
     ovt = exudyn.OutputVariableType
-
-    def node_sensor(node, variable):
-        return mbs.AddSensor(SensorNode(nodeNumber=node, outputVariableType=variable, **STORED))
-
-    sensors = {"root": node_sensor(root, ovt.Coordinates), "root_tt": node_sensor(root, ovt.Coordinates_tt),
-               "tip": node_sensor(tip, ovt.Coordinates), "tip_tt": node_sensor(tip, ovt.Coordinates_tt)}
+    sensors = node_sensors(mbs, {"root": root, "tip": tip})
     if settings["stress_method"] == "multiplier":
         sensors["stress"] = mbs.AddSensor(SensorObject(objectNumber=slope_clamp, outputVariableType=ovt.Force,
                                                        **STORED))

@@ -308,9 +308,44 @@ def add_mass_loads(mbs, bodies, gravity) -> None:
                                          loadVector=list(gravity)))
 
 
-#: column of the vertical coordinate in a node sensor's stored data (column 0 is the time; y is coordinate 1 of
-#: every node type the engines use: NodePoint2DSlope1, NodeRigidBody2D)
-NODE_Y_COLUMN = 2
+#: the vertical coordinate of every node type the engines use (NodePoint2DSlope1, NodeRigidBody2D), and its column
+#: in a node sensor's stored data (column 0 is the time)
+NODE_Y = 1
+NODE_Y_COLUMN = NODE_Y + 1
+
+
+def mount_beam(mbs, nodes, node_coordinates: int, scenario: Scenario, settings: dict, factor: float, gravity):
+    """Put a beam line (``nodes``, root first, each with ``node_coordinates`` coordinates) on the main body: every
+    node moving down at the initial velocity (the line helper leaves them at rest), the main body (mass scaled by
+    ``factor``) and the tip mass as point masses on the root and tip nodes (``mbs.CreateMassPoint`` would add nodes
+    of their own), their gravity loads when the drop has gravity, and the cushion on the root's y. Returns the
+    cushion's (user function, kind used): the function must outlive the run."""
+    from exudyn.itemInterface import MassPoint2D
+
+    root, tip = nodes[0], nodes[-1]
+    velocity = [0.0] * node_coordinates
+    velocity[NODE_Y] = scenario.initial_velocity
+    for node in nodes:
+        mbs.SetNodeParameter(node, "initialVelocities", velocity)
+    masses = [mbs.AddObject(MassPoint2D(nodeNumber=root, mass=scenario.main_body.mass * factor))]
+    if scenario.beam.tip_mass > 0:
+        masses.append(mbs.AddObject(MassPoint2D(nodeNumber=tip, mass=scenario.beam.tip_mass)))
+    if scenario.drop.gravity_during_impact:
+        add_mass_loads(mbs, masses, gravity)
+    return add_cushion(mbs, root, NODE_Y, scenario, settings["user_function"], factor)
+
+
+def node_sensors(mbs, nodes: dict) -> dict:
+    """Sensors ``name`` (coordinates) and ``name_tt`` (their accelerations), stored in memory, for each
+    ``name: node`` of ``nodes``."""
+    from exudyn.itemInterface import SensorNode
+
+    ovt = exudyn.OutputVariableType
+    sensors = {}
+    for name, node in nodes.items():
+        for suffix, variable in (("", ovt.Coordinates), ("_tt", ovt.Coordinates_tt)):
+            sensors[name + suffix] = mbs.AddSensor(SensorNode(nodeNumber=node, outputVariableType=variable, **STORED))
+    return sensors
 
 
 def node_channels(data: dict, root_stress) -> tuple:

@@ -80,8 +80,8 @@ from ...metrics import Tolerance
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
-from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
-                     exudyn, node_channels, quiet, step_count)
+from .common import (SOLVER_SETTINGS, STORED, ExudynBase, check_curve_range, check_finite, exudyn, mount_beam,
+                     node_channels, node_sensors, quiet, step_count)
 
 #: the coordinates of a ``NodeRigidBody2D``: position (x, y) and the rotation theta of the cross-section
 X, Y, THETA = range(3)
@@ -261,7 +261,7 @@ class ExudynGebeamEngine(ExudynBase):
 def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     """Assemble the Reissner beam on the main body; return it and the user-function kind actually used."""
     from exudyn.beams import GenerateBeamElementsAlongLine
-    from exudyn.itemInterface import MassPoint2D, ObjectBeamGeometricallyExact2D, SensorBody, SensorNode, SensorObject
+    from exudyn.itemInterface import ObjectBeamGeometricallyExact2D, SensorBody, SensorObject
 
     beam, drop = scenario.beam, scenario.drop
     factor = main_body_factor(scenario)
@@ -278,23 +278,10 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     nodes = line["nodes"]  # in order along the beam (mid nodes of quadratic elements included)
     root, tip = nodes[0], nodes[-1]
     clamp_rotation = line["constraintObjects"][CLAMP.index(THETA)]
-    for node in nodes:  # the helper leaves them at rest
-        mbs.SetNodeParameter(node, "initialVelocities", [0.0, scenario.initial_velocity, 0.0])
-    # the main body is a point mass on the root node; the tip mass one on the last node
-    masses = [mbs.AddObject(MassPoint2D(nodeNumber=root, mass=scenario.main_body.mass * factor))]
-    if beam.tip_mass > 0:
-        masses.append(mbs.AddObject(MassPoint2D(nodeNumber=tip, mass=beam.tip_mass)))
-    if drop.gravity_during_impact:
-        add_mass_loads(mbs, masses, gravity)
-    user_function, kind = add_cushion(mbs, root, Y, scenario, settings["user_function"], factor)
+    user_function, kind = mount_beam(mbs, nodes, 3, scenario, settings, factor, gravity)
 
     ovt = exudyn.OutputVariableType
-
-    def node_sensor(node, variable):
-        return mbs.AddSensor(SensorNode(nodeNumber=node, outputVariableType=variable, **STORED))
-
-    sensors = {"root": node_sensor(root, ovt.Coordinates), "root_tt": node_sensor(root, ovt.Coordinates_tt),
-               "tip": node_sensor(tip, ovt.Coordinates), "tip_tt": node_sensor(tip, ovt.Coordinates_tt)}
+    sensors = node_sensors(mbs, {"root": root, "tip": tip})
     if settings["stress_method"] == "multiplier":
         sensors["stress"] = mbs.AddSensor(SensorObject(objectNumber=clamp_rotation, outputVariableType=ovt.Force,
                                                        **STORED))

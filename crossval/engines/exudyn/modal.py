@@ -77,8 +77,8 @@ from ...reference.beam import assemble_beam, translation_vector
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
-from .common import (SOLVER_SETTINGS, STORED, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
-                     exudyn, quiet, step_count)
+from .common import (SOLVER_SETTINGS, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
+                     exudyn, node_sensors, quiet, step_count)
 
 #: the Euler-parameter rigid-body node of the floating frame: position (x, y, z), then ep0 .. ep3
 Y = 1
@@ -251,8 +251,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     """The floating-frame modal body on the main body, through Exudyn's own FEM interface."""
     import scipy.sparse
     from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
-    from exudyn.itemInterface import (CoordinateConstraint, MarkerNodeCoordinate, NodePointGround, ObjectRigidBody,
-                                      SensorNode)
+    from exudyn.itemInterface import CoordinateConstraint, MarkerNodeCoordinate, NodePointGround, ObjectRigidBody
 
     drop = scenario.drop
     factor = main_body_factor(scenario)
@@ -291,13 +290,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
         add_mass_loads(mbs, [main_body, body], gravity)
     user_function, kind = add_cushion(mbs, frame, Y, scenario, settings["user_function"], factor)
 
-    ovt = exudyn.OutputVariableType
-
-    def node_sensor(node, variable):
-        return mbs.AddSensor(SensorNode(nodeNumber=node, outputVariableType=variable, **STORED))
-
-    sensors = {"frame": node_sensor(frame, ovt.Coordinates), "frame_tt": node_sensor(frame, ovt.Coordinates_tt),
-               "modal": node_sensor(modal, ovt.Coordinates), "modal_tt": node_sensor(modal, ovt.Coordinates_tt)}
+    sensors = node_sensors(mbs, {"frame": frame, "modal": modal})
     mbs.Assemble()
     frame_coordinates = [int(i) for i in mbs.systemData.GetNodeLTGODE2(frame)]
     return _Model(system, mbs, sensors, basis, frame_coordinates, body, user_function), kind
