@@ -57,7 +57,7 @@ from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
 from .common import (SOLVER_SETTINGS, STORED, ExudynBase, check_curve_range, check_finite, exudyn, mount_beam,
-                     node_channels, node_sensors, quiet)
+                     node_channels, node_sensors, quiet, step_count)
 
 
 #: the coordinates of a ``NodePoint2DSlope1``: position (x, y), then the slope vector (x_x, y_x)
@@ -121,8 +121,7 @@ class ExudynEngine(ExudynBase):
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         duration = scenario.drop.duration
-        n_steps = max(1, round(duration / self.time_step(scenario, settings)))
-        step = duration / n_steps
+        n_steps, step = step_count(duration, self.time_step(scenario, settings))
         model, kind = _build(scenario, settings)
         self.solve(model.mbs, settings, duration, n_steps, scenario)
         time, channels = _channels(scenario, settings, model)
