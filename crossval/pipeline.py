@@ -69,6 +69,30 @@ class ScenarioRuns:
         outcome = self.outcomes.get(engine)
         return outcome.result if outcome and outcome.ok else None
 
+    def missing_verdicts(self) -> dict[str, str]:
+        """Engine -> why it has no verdict here: it failed, its reference failed, or the comparison failed (an
+        engine that does not model the scenario is "not supported", not missing). Every table that would have held
+        a verdict shows these as rows, so no engine vanishes from a report."""
+        out = {}
+        for name, outcome in self.outcomes.items():
+            if outcome.unsupported or name in self.comparisons:
+                continue
+            if not outcome.ok:
+                out[name] = f"failed: {outcome.error}"
+                continue
+            if engines.get(name).CAPABILITIES.reference:
+                continue
+            ref = engines.reference_for(name)
+            ref_outcome = self.outcomes.get(ref)
+            if ref_outcome is None:
+                out[name] = f"no verdict: its reference `{ref}` did not run"
+            elif not ref_outcome.ok:
+                out[name] = f"no verdict: its reference `{ref}` failed: {ref_outcome.error}"
+            else:
+                errors = [m for k, m in self.comparison_errors.items() if k.startswith(f"{name} vs ")]
+                out[name] = "no verdict: comparison failed: " + ("; ".join(errors) or "unknown")
+        return out
+
 
 @dataclass
 class RunSet:
@@ -228,19 +252,27 @@ def _cost_hint(scn: Scenario, name: str) -> float:
 
 
 def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=False, quick=False,
-            workers: int | None = None, cfc: int | None = None) -> int:
+            workers: int | None = None, cfc: int | None = None, check: bool = False) -> int:
     """Run every scenario on every available engine, compare, write the reports; see ``crossval all``.
 
     ``workers``: processes the scenarios are spread over (default: the machine's cores, at most 4); the report
     is the same for any count. ``cfc``: CFC class of the accelerations in the metrics and the SRS (None: raw).
+    ``check``: write nothing; compare the committed ``results.json`` in ``reports_dir`` with a fresh run of its
+    scenarios and engines (exit 1 on any difference beyond the baseline tolerance, naming it).
     """
     import os
 
     from . import report
+    from .report.results import differences, results_document, stale_pages, write_results
 
     workers = workers if workers is not None else min(4, os.cpu_count() or 1)
     start = time.perf_counter()
     reports = Path(reports_dir)
+    committed = None
+    if check:
+        committed = _committed_results(reports)
+        scenarios = scenarios or sorted(committed["scenarios"])
+        engine_names = engine_names or list(committed["engines"])
     status = engines.available()
     wanted = engine_names.split(",") if isinstance(engine_names, str) else engine_names
     if wanted:
@@ -267,12 +299,20 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
         results[tasks[k][0].name][tasks[k][1]] = run
     for scn in loaded:
         runset.runs[scn.name] = assemble(scn, results[scn.name], cfc)
+    if committed is not None:
+        found = stale_pages(reports, committed) + differences(committed, results_document(runset))
+        for line in found:
+            print(f"DIFFERS {line}")
+        print(f"all --check: {len(found)} difference(s) between {reports}/results.json and a fresh run "
+              f"({time.perf_counter() - start:.0f} s)")
+        return 1 if found else 0
     runset.paper = paper_study(runset, runnable, quick=quick)
     if not quick:
         from . import studies
 
         runset.studies = studies.quick_studies(loaded, runnable, runset, log=log, workers=workers)
     written = report.write_reports(runset, reports)
+    written.append(write_results(runset, reports))
     total = time.perf_counter() - start
     log(f"wrote {len(written)} files to {reports}/ in {total:.1f} s total")
     failures = runset.failures()
@@ -285,6 +325,16 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
     if failures:
         return 1
     return 1 if strict and failed else 0
+
+
+def _committed_results(reports: Path) -> dict:
+    """The committed ``results.json`` of ``reports`` (one-line error when it is missing or unreadable)."""
+    path = reports / "results.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise CrossvalError(f"--check: cannot read {path} ({exc}): generate the reports first with "
+                            "python -m crossval all") from None
 
 
 #: the shock the product sees (main body) and the one the component's tip sees (absolute)

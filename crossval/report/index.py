@@ -88,9 +88,8 @@ def index_markdown(runset) -> str:
         for engine, outcome in runs.outcomes.items():
             if outcome.unsupported:
                 rows.append([f"[{name}]({name}.md)", f"`{engine}`", "–", outcome.error, "", "", "not supported"])
-            elif not outcome.ok:
-                rows.append([f"[{name}]({name}.md)", f"`{engine}`", "–", "engine failed: " + outcome.error,
-                             "", "", "**FAILED**"])
+        for engine, reason in runs.missing_verdicts().items():
+            rows.append([f"[{name}]({name}.md)", f"`{engine}`", "–", reason, "", "", "**FAILED**"])
     out.append(markdown_table(["scenario", "engine", "reference", *[LABEL[c] for c in COMPARED], "verdict"], rows))
     out.append("\n## The linear theory's model-form error (`" + LINEAR + "` against `" + LARGE + "`)\n\n")
     rows = [[f"[{name}]({name}.md)"] + [percent(runs.model_form.channels[c].peak_error) for c in COMPARED]
@@ -105,12 +104,16 @@ def index_markdown(runset) -> str:
     out.append(f"\n## Allowable stress per case, `{LINEAR}`\n")
     rows = []
     for name, runs in runset.runs.items():
-        ref = runs.reference
+        ref, large = runs.reference, runs.result(LARGE)
+        allowable = runs.scenario.beam.allowable_stress
         if ref is None:
+            outcome = runs.outcomes.get(LINEAR)
+            reason = "did not run" if outcome is None else f"failed: {outcome.error}"
+            rows.append([f"[{name}]({name}.md)", f"`{LINEAR}` {reason}",
+                         f"{large.peak('root_stress').abs / 1e6:.2f} MPa" if large is not None else "–",
+                         f"{allowable / 1e6:.0f} MPa", "**no verdict**"])
             continue
         peak = ref.peak("root_stress").abs
-        allowable = runs.scenario.beam.allowable_stress
-        large = runs.result(LARGE)
         rows.append([f"[{name}]({name}.md)", f"{peak / 1e6:.2f} MPa",
                      f"{large.peak('root_stress').abs / 1e6:.2f} MPa" if large is not None else "–",
                      f"{allowable / 1e6:.0f} MPa", "**exceeds**" if peak > allowable else "below"])

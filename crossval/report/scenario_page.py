@@ -69,7 +69,11 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
                        + f"\n![drift](figures/{path.name})\n\nStored and new histories with the allowed band "
                          "(atol + rtol |old|) around the stored one.\n")
     ref = runs.reference
-    if ref is not None:
+    if ref is None:
+        outcome = runs.outcomes.get(REFERENCES["linear"])
+        why = "did not run" if outcome is None else f"failed: {outcome.error}"
+        out.append(f"\n## Allowable stress\n\nNo verdict: the linear reference `{REFERENCES['linear']}` {why}.\n")
+    else:
         peak = ref.peak("root_stress").abs
         allowable = scn.beam.allowable_stress
         verdict = ("**exceeds** the allowable stress: redesign the cushion" if peak > allowable
@@ -153,6 +157,8 @@ def _errors(runs) -> str:
         agreement = _paper_agreement(engine, runs)
         if agreement:
             rows.append([f"paper: FEM vs {engine.upper()}", "the paper"] + agreement + [""])
+    for engine, reason in runs.missing_verdicts().items():
+        rows.append([f"`{engine}`", "–", reason, "", "", "**FAILED**"])
     if not rows:
         return "".join(out) + "No engine other than the references ran.\n"
     out.append(markdown_table(["engine", "against", *[LABEL[c] for c in COMPARED], "verdict"], rows))
