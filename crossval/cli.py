@@ -156,9 +156,11 @@ def cmd_all(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise CrossvalError(f"--workers: must be >= 1, got {args.workers}")
-    check_writable(args.reports, "--reports", kind="folder")
+    if not args.check:
+        check_writable(args.reports, "--reports", kind="folder")
     return run_all(reports_dir=args.reports, scenarios=args.scenario or None, engine_names=args.engines,
-                   strict=args.strict, quick=args.quick, workers=args.workers, cfc=check_cfc(args.cfc))
+                   strict=args.strict, quick=args.quick, workers=args.workers, cfc=check_cfc(args.cfc),
+                   check=args.check)
 
 
 def cmd_bench(args) -> int:
@@ -497,6 +499,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="skip the long studies")
     p.add_argument("--workers", type=int, default=None, help="processes for the scenarios (default: cores, <= 4)")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
+    p.add_argument("--check", action="store_true",
+                   help="write nothing: exit 1 if the committed reports' results.json differs from a fresh run")
     p.set_defaults(func=cmd_all)
 
     p = sub.add_parser("bench", help="wall time per drop for each engine")

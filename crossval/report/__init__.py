@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from ..io import atomic_write_text
+from ..provenance import stamp
 from ..runtime import log
 from .index import index_markdown
 from .paper_page import paper_page
@@ -32,7 +33,17 @@ def write_reports(runset, folder: Path) -> list[Path]:
     runset.total_wall_s = time.perf_counter() - runset.started
     index = folder / "index.md"
     atomic_write_text(index, index_markdown(runset))
-    return written + [index]
+    written.append(index)
+    _stamp_pages([p for p in written if p.suffix == ".md"])
+    return written
+
+
+def _stamp_pages(pages: list[Path]) -> None:
+    """Every page names what made it (crossval's version, commit or uncommitted changes, date) under its title."""
+    line = f"*Made by {stamp()}.*"
+    for page in pages:
+        title, _, rest = page.read_text().partition("\n")
+        atomic_write_text(page, f"{title}\n\n{line}\n\n{rest.lstrip()}")
 
 
 def _export_models(runset, folder: Path) -> list[Path]:

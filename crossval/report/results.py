@@ -1,0 +1,138 @@
+"""``results.json``: the figures and verdicts of the report's tables as data, and the check that committed reports
+still agree with a fresh run (``python -m crossval all --check``).
+
+The check holds every peak to the stored-baseline tolerance of its engine and channel (``crossval/baseline.py``:
+the measured machine-to-machine noise floor times a margin): a peak moves by at most ``abs_frac * range + rtol *
+|peak|`` when its history stays inside the band, and the range is at most twice the peak, so ``(2 abs_frac + rtol)
+|peak|``; a peak error (a ratio of two peaks) by at most the sum of the two engines' relative bands. Verdicts,
+failures and "not supported" must be identical.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from .. import baseline, engines
+from ..io import atomic_write_text
+from ..provenance import build_info, stamp
+from ..result import COMPARED
+
+SCHEMA = "crossval.results/1"
+
+
+def _number(value):
+    value = float(value)
+    return value if math.isfinite(value) else None  # JSON has no NaN: null, and the check treats it as missing
+
+
+def scenario_entry(runs) -> dict:
+    """One scenario's engines (status, peaks, wall time), verdicts, missing verdicts and allowable-stress verdict."""
+    out: dict = {"engines": {}, "verdicts": {}, "missing_verdicts": runs.missing_verdicts(), "uncertainty": {}}
+    for name, outcome in runs.outcomes.items():
+        if outcome.unsupported:
+            out["engines"][name] = {"status": "not supported", "reason": outcome.error}
+        elif not outcome.ok:
+            out["engines"][name] = {"status": "failed", "reason": outcome.error}
+        else:
+            r = outcome.result
+            out["engines"][name] = {
+                "status": "ok", "wall_time_s": r.wall_time_s,
+                "peaks": {c: {"value": _number(p.value), "time_s": _number(p.time), "unit": r.units().get(c, "")}
+                          for c, p in r.peaks().items()}}
+    for name, comparison in runs.comparisons.items():
+        out["verdicts"][name] = {
+            "reference": comparison.reference_engine, "verdict": comparison.verdict,
+            "channels": {c: {"peak_error": _number(ch.peak_error), "verdict": ch.verdict,
+                             "tolerance_rel": ch.tolerance.rel}
+                         for c, ch in comparison.channels.items() if c in COMPARED}}
+    for name, channels in runs.uncertainty.items():
+        out["uncertainty"][name] = {c: _number(u.u) for c, u in channels.items()}
+    ref = runs.reference
+    allowable = runs.scenario.beam.allowable_stress
+    out["allowable_stress"] = {"allowable_Pa": allowable, "reference": engines.REFERENCES["linear"],
+                               "verdict": None if ref is None else
+                               ("exceeds" if ref.peak("root_stress").abs > allowable else "below")}
+    return out
+
+
+def results_document(runset) -> dict:
+    """Everything the tables of the report hold, versioned (``schema``) and stamped with what made it."""
+    return {"schema": SCHEMA, "made_by": build_info(),
+            "engines": {n: {"available": ok, "version_or_reason": info} for n, (ok, info) in runset.engines.items()},
+            "scenarios": {name: scenario_entry(runs) for name, runs in runset.runs.items()}}
+
+
+def write_results(runset, folder: Path) -> Path:
+    path = Path(folder) / "results.json"
+    atomic_write_text(path, json.dumps(results_document(runset), indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def _peak_band(engine: str, channel: str) -> float:
+    """Relative band of a peak from the engine's baseline tolerance (module docstring)."""
+    tol = baseline.tolerances(engine).get(channel)
+    return 2.0 * tol.abs_frac + tol.rtol if tol else 0.0
+
+
+def differences(committed: dict, fresh: dict) -> list[str]:
+    """One line per figure or verdict of ``committed`` that a fresh run does not reproduce (empty: they agree)."""
+    out = []
+    if committed.get("schema") != SCHEMA:
+        return [f"results.json: schema {committed.get('schema')!r}, expected {SCHEMA!r}: regenerate the reports"]
+    old_all, new_all = committed["scenarios"], fresh["scenarios"]
+    for name in sorted(set(old_all) | set(new_all)):
+        if name not in new_all or name not in old_all:
+            out.append(f"{name}: {'not in the fresh run' if name not in new_all else 'not in the committed reports'}")
+            continue
+        old, new = old_all[name], new_all[name]
+        for engine in sorted(set(old["engines"]) | set(new["engines"])):
+            a, b = old["engines"].get(engine), new["engines"].get(engine)
+            if a is None or b is None or a["status"] != b["status"]:
+                out.append(f"{name} {engine}: {a and a['status']} in the reports, {b and b['status']} now"
+                           + (f" ({b.get('reason')})" if b and b.get("reason") else ""))
+                continue
+            if a["status"] != "ok":
+                continue
+            for channel, pa in a["peaks"].items():
+                pb = b["peaks"].get(channel)
+                band = _peak_band(engine, channel)
+                if pb is None or pa["value"] is None or pb["value"] is None:
+                    if pb != pa:
+                        out.append(f"{name} {engine} {channel}: peak {pa} in the reports, {pb} now")
+                    continue
+                if abs(pb["value"] - pa["value"]) > band * abs(pa["value"]):
+                    out.append(f"{name} {engine} {channel}: peak {pa['value']:.10g} in the reports, "
+                               f"{pb['value']:.10g} now (allowed relative {band:.2g})")
+        for engine in sorted(set(old["verdicts"]) | set(new["verdicts"])):
+            a, b = old["verdicts"].get(engine), new["verdicts"].get(engine)
+            if a is None or b is None:
+                out.append(f"{name} {engine}: verdict {a and a['verdict']} in the reports, {b and b['verdict']} now")
+                continue
+            if a["verdict"] != b["verdict"]:
+                out.append(f"{name} {engine}: verdict {a['verdict']} in the reports, {b['verdict']} now")
+            band = {c: _peak_band(engine, c) + _peak_band(a["reference"], c) for c in a["channels"]}
+            for channel, ca in a["channels"].items():
+                cb = b["channels"].get(channel, {})
+                if ca["verdict"] != cb.get("verdict"):
+                    out.append(f"{name} {engine} {channel}: verdict {ca['verdict']} in the reports, "
+                               f"{cb.get('verdict')} now")
+                ea, eb = ca["peak_error"], cb.get("peak_error")
+                if (ea is None) != (eb is None) or (ea is not None and abs(eb - ea) > band[channel]):
+                    out.append(f"{name} {engine} {channel}: peak error {ea} in the reports, {eb} now "
+                               f"(allowed {band[channel]:.2g})")
+        if old["missing_verdicts"] != new["missing_verdicts"]:
+            out.append(f"{name}: missing verdicts {old['missing_verdicts']} in the reports, "
+                       f"{new['missing_verdicts']} now")
+        if old["allowable_stress"]["verdict"] != new["allowable_stress"]["verdict"]:
+            out.append(f"{name}: allowable-stress verdict {old['allowable_stress']['verdict']} in the reports, "
+                       f"{new['allowable_stress']['verdict']} now")
+    return out
+
+
+def stale_pages(folder: Path, committed: dict) -> list[str]:
+    """Pages of ``folder`` not made by the run that wrote its ``results.json`` (their stamp line differs)."""
+    line = f"*Made by {stamp(committed['made_by'])}.*"
+    return [f"{page.name}: not made by the run that wrote results.json (expected '{line}' under its title)"
+            for page in sorted(Path(folder).glob("*.md")) if line not in page.read_text().splitlines()[:4]]
