@@ -316,8 +316,10 @@ def test_a_killed_sweep_leaves_no_process(tmp_path):
 def test_a_killed_all_leaves_no_process(tmp_path, how):
     """``all --workers 2`` spreads scenarios over processes: they go with it (needs crossval/pipeline.py's pool to
     be :func:`crossval.studies.sweeps.local_map`)."""
-    proc = _start(["all", "--quick", "--workers", "2", "--engines", "fem", "--reports", str(tmp_path / "r")],
-                  tmp_path)
+    # two short scenarios: an interrupt lets each worker's running drop finish (sweeps keep them), and fem-nl's
+    # longest shipped drop (physical_drop) takes over a minute on a loaded machine, past the wait below
+    proc = _start(["all", "--quick", "--workers", "2", "--engines", "fem", "--scenario", "hao_chen_2015",
+                   "--scenario", "tip_mass_10g", "--reports", str(tmp_path / "r")], tmp_path)
     family: set[int] = set()
     try:
         _wait_for(lambda: len(_descendants(proc.pid)) >= 3, 60, "the scenario workers")
