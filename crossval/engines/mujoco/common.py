@@ -1,13 +1,21 @@
 """Machinery every MuJoCo model of the drop shares: the import guard, the cushion callback and its lock,
 MuJoCo's warnings turned into failures, and the base class with availability and versions.
 
-The cushion force acts through an actuator on the main body's slide with ``biastype="user"``: ``biasprm =
-(k0, e, unilateral)`` and the global ``mjcb_act_bias`` callback returns ``-F(y1)``. Without the callback (the
-MJCF opened on its own) MuJoCo's user bias is zero: the cushion is inactive. The callback is a small C function
-compiled once with the C compiler, if there is one, against the headers that ship with the mujoco wheel, and
-handed over as a ctypes function pointer (the bindings install it directly, no Python per step); else a Python
-callback (~1.5 µs per step more, ``crossval bench``) is used. MuJoCo's callbacks are process-global, so one drop
-at a time holds :data:`CALLBACK_LOCK`.
+The cushion force acts through an actuator on the main body's slide with ``biastype="user"``: its ``biasprm``
+holds the law (:func:`cushion_bias`: k0, e, unilateral, c, curve, the slots ``BIAS_*``) and the global
+``mjcb_act_bias`` callback returns ``-F(y1, y1_t)``. Without the callback (the MJCF opened on its own) MuJoCo's
+user bias is zero: the cushion is inactive. The callback is a small C function compiled once with the C compiler,
+if there is one, against the headers that ship with the mujoco wheel, and handed over as a ctypes function pointer
+(the bindings install it directly, no Python per step); else a Python callback (~1.5 µs per step more, ``crossval
+bench``) is used. MuJoCo's callbacks are process-global, so one drop at a time holds :data:`CALLBACK_LOCK`.
+
+``biasprm[2]`` is never used (:data:`BIAS_MUJOCO_DAMPRATIO`, always 0).  MuJoCo's ``mj_setConst``, which the
+compiler runs, takes any actuator whose ``gainprm[0] == -biasprm[1]`` for a position servo and a positive
+``biasprm[2]`` for its damping *ratio*, and overwrites that slot with ``-ratio 2 sqrt(kp m)``, whatever the bias
+type.  The cushion's gain is 0, so ``biasprm[1] = e = 0`` (a linear cushion, or a measured curve whose unused
+``e`` is 0) made it "position-like" with kp = 0: the unilateral flag that lay in slot 2 became ``-0``, and the
+compiled callback ran a bilateral cushion that pulled the product back after lift-off, while the Python
+callback (which reads the scenario, not ``biasprm``) was right (issue 21).
 """
 
 from __future__ import annotations
@@ -67,19 +75,43 @@ def pulse_force(scenario: Scenario):
 
 
 #: ``biasprm`` slots of the cushion actuator, read by the C callback; with ``BIAS_PULSE`` set the actuator is the
-#: prescribed pulse instead (amplitude and duration in the next two slots)
-BIAS_K0, BIAS_E, BIAS_UNILATERAL, BIAS_DAMPING, BIAS_CURVE, BIAS_CURVE_ID, BIAS_PULSE, BIAS_AMPLITUDE, \
-    BIAS_DURATION = range(9)
+#: prescribed pulse instead (amplitude and duration in its two slots).  Slot 2 is left 0 on purpose: MuJoCo's
+#: compiler rewrites a positive ``biasprm[2]`` as a damping ratio when ``gainprm[0] == -biasprm[1]`` (module
+#: docstring), which the cushion's zero gain meets whenever ``e = 0``
+BIAS_K0, BIAS_E, BIAS_MUJOCO_DAMPRATIO, BIAS_UNILATERAL, BIAS_DAMPING, BIAS_CURVE, BIAS_CURVE_ID, BIAS_PULSE, \
+    BIAS_AMPLITUDE, BIAS_DURATION = range(10)
+#: the slots' names, for the C source and for messages
+BIAS_SLOTS = ("k0", "e", "mujoco_dampratio", "unilateral", "damping", "curve", "curve_id", "pulse", "amplitude",
+              "duration")
 #: name of the numeric element holding a measured cushion curve (count, compressions, forces, PCHIP slopes)
 CURVE_NUMERIC = "cushion_curve"
 
 
 def cushion_bias_parameters(scenario: Scenario) -> list[float]:
-    """``biasprm`` of the cushion actuator: (k0, e, unilateral, c, curve?), scaled for one-way coupling."""
+    """The law's leading ``biasprm`` slots (k0, e, 0, unilateral, c, curve?), scaled for one-way coupling."""
     factor = main_body_factor(scenario)
     cushion = scenario.cushion
-    return [factor * cushion.k0, factor * cushion.e, 1.0 if cushion.contact == "unilateral" else 0.0,
+    return [factor * cushion.k0, factor * cushion.e, 0.0, 1.0 if cushion.contact == "unilateral" else 0.0,
             factor * cushion.damping, 0.0 if cushion.is_cubic else 1.0]
+
+
+def cushion_bias(scenario: Scenario, curve_id: int = 0) -> np.ndarray:
+    """The whole ``biasprm`` (``mjNBIAS`` slots) of the actuator ``cushion``: the law of
+    :func:`cushion_bias_parameters` with the curve's numeric id ``curve_id``, or for a prescribed pulse the flag,
+    amplitude and duration of the pulse.  ``BIAS_MUJOCO_DAMPRATIO`` stays 0 in both."""
+    if mujoco.mjNBIAS < len(BIAS_SLOTS):
+        raise EngineFailure(f"mujoco {mujoco.__version__}: the cushion needs {len(BIAS_SLOTS)} actuator bias slots, "
+                            f"this MuJoCo has mjNBIAS = {mujoco.mjNBIAS}")
+    bias = np.zeros(mujoco.mjNBIAS)
+    if scenario.excitation.prescribed:
+        bias[[BIAS_PULSE, BIAS_AMPLITUDE, BIAS_DURATION]] = 1.0, pulse_push(scenario).amplitude, \
+            scenario.excitation.duration
+        return bias
+    parameters = cushion_bias_parameters(scenario)
+    bias[:len(parameters)] = parameters
+    if not scenario.cushion.is_cubic:
+        bias[BIAS_CURVE_ID] = curve_id
+    return bias
 
 
 def curve_numeric(scenario: Scenario) -> list[float]:
@@ -114,7 +146,7 @@ def sample_period(scenario: Scenario, settings: dict) -> float:
 def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "drop") -> None:
     """Add the cushion ``F(y1) = k0 y1 + e y1^3`` on the slide ``slide`` (qpos = y1) to ``spec``.
 
-    ``actuator``: the actuator ``cushion`` with a user bias, ``biasprm = (k0, e, unilateral)``; it acts only while
+    ``actuator``: the actuator ``cushion`` with a user bias, ``biasprm`` = :func:`cushion_bias`; it acts only while
     the callback (:func:`cushion_callback`) is installed; for a prescribed pulse (``excitation.kind``) it carries the
     pulse instead (``BIAS_PULSE``), a function of time.  ``native``: MuJoCo's polynomial springs, no callback:
     MuJoCo's spring force is ``-x (k + p1 x + p2 x^2)``, so the coefficients ``(k0, 0, e)`` give ``-(k0 x + e x^3)``;
@@ -126,23 +158,19 @@ def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "
     """
     if scenario.excitation.prescribed:
         if kind == "actuator":
-            bias = np.zeros(mujoco.mjNBIAS)
-            bias[[BIAS_PULSE, BIAS_AMPLITUDE, BIAS_DURATION]] = 1.0, pulse_push(scenario).amplitude, \
-                scenario.excitation.duration
             spec.add_actuator(name="cushion", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                              gainprm=np.zeros(mujoco.mjNGAIN), biastype=mujoco.mjtBias.mjBIAS_USER, biasprm=bias)
+                              gainprm=np.zeros(mujoco.mjNGAIN), biastype=mujoco.mjtBias.mjBIAS_USER,
+                              biasprm=cushion_bias(scenario))
         else:
             spec.add_actuator(name="pulse", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrllimited=False)
         return
     if kind == "actuator":
-        bias = np.zeros(mujoco.mjNBIAS)
-        parameters = cushion_bias_parameters(scenario)
-        bias[:len(parameters)] = parameters
+        curve_id = len(spec.numerics)  # the numeric's id once compiled (ids follow the order)
         if not scenario.cushion.is_cubic:
-            bias[BIAS_CURVE_ID] = len(spec.numerics)  # the numeric's id once compiled (ids follow the order)
             spec.add_numeric(name=CURVE_NUMERIC, data=curve_numeric(scenario))
         spec.add_actuator(name="cushion", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                          gainprm=np.zeros(mujoco.mjNGAIN), biastype=mujoco.mjtBias.mjBIAS_USER, biasprm=bias)
+                          gainprm=np.zeros(mujoco.mjNGAIN), biastype=mujoco.mjtBias.mjBIAS_USER,
+                          biasprm=cushion_bias(scenario, curve_id))
         return
     if kind != "native":
         raise ValueError(f"cushion kind must be one of {CUSHION_KINDS}, got {kind!r}")
@@ -159,13 +187,12 @@ def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "
 
 
 # ------------------------------------------------------------------------------------------- the callback
-_C_SOURCE = r"""
-#include <math.h>
-#include <mujoco/mujoco.h>
-/* cushion force -F(y1, y1_t) on the slide. biasprm = (k0, e, unilateral, c, curve, curve id): with curve != 0
-   the elastic force is the cubic Hermite interpolation of the numeric element number "curve id" (n, x[n], f[n],
-   d[n]), odd in y, continued linearly beyond its last point; then + c y1_t; a unilateral cushion pushes only, and
-   only for y > 0. pulse != 0 (slot 6): a prescribed half-sine instead, -A sin(pi t / T) for 0 <= t <= T (slots 7, 8).
+_C_BODY = r"""
+/* cushion force -F(y1, y1_t) on the slide, the law in biasprm (slots SLOT_*, crossval's BIAS_*): with CURVE != 0
+   the elastic force is the cubic Hermite interpolation of the numeric element number CURVE_ID (n, x[n], f[n], d[n]),
+   odd in y, continued linearly beyond its last point, else K0 y + E y^3; then + DAMPING y1_t; a UNILATERAL cushion
+   pushes only, and only for y > 0. PULSE != 0: a prescribed half-sine instead, -AMPLITUDE sin(pi t / DURATION) for
+   0 <= t <= DURATION. Slot 2 is never read: MuJoCo's compiler may rewrite it (a position servo's damping ratio).
    No MuJoCo function is called: the library links against libm only. */
 static mjtNum curve_force(const mjModel* m, int id, mjtNum y) {
   const mjtNum* c = m->numeric_data + m->numeric_adr[id];
@@ -181,17 +208,23 @@ static mjtNum curve_force(const mjModel* m, int id, mjtNum y) {
 }
 mjtNum crossval_cushion_bias(const mjModel* m, const mjData* d, int id) {
   const mjtNum* p = m->actuator_biasprm + id * mjNBIAS;
-  if (p[6] != 0) {
+  if (p[SLOT_PULSE] != 0) {
     mjtNum t = d->time;
-    return (t >= 0 && t <= p[8]) ? -p[7] * sin(3.14159265358979323846 * t / p[8]) : 0;
+    return (t >= 0 && t <= p[SLOT_DURATION])
+        ? -p[SLOT_AMPLITUDE] * sin(3.14159265358979323846 * t / p[SLOT_DURATION]) : 0;
   }
   mjtNum y = d->actuator_length[id], v = d->actuator_velocity[id];
-  if (p[2] != 0 && y <= 0) return 0;
-  mjtNum force = (p[4] != 0 ? curve_force(m, (int)p[5], y) : p[0] * y + p[1] * y * y * y) + p[3] * v;
-  if (p[2] != 0 && force < 0) return 0;
+  if (p[SLOT_UNILATERAL] != 0 && y <= 0) return 0;
+  mjtNum force = (p[SLOT_CURVE] != 0 ? curve_force(m, (int)p[SLOT_CURVE_ID], y)
+                                     : p[SLOT_K0] * y + p[SLOT_E] * y * y * y) + p[SLOT_DAMPING] * v;
+  if (p[SLOT_UNILATERAL] != 0 && force < 0) return 0;
   return -force;
 }
 """
+#: the callback's C source: the slots' numbers from ``BIAS_SLOTS`` (one definition of the layout), then the code
+_C_SOURCE = ("#include <math.h>\n#include <mujoco/mujoco.h>\n"
+             + "".join(f"#define SLOT_{name.upper()} {slot}\n" for slot, name in enumerate(BIAS_SLOTS))
+             + _C_BODY)
 _C_CALLBACK: list = []  # [(library, function pointer) or None] once tried
 
 
