@@ -70,8 +70,8 @@ from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting
 from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
-                     cushion_callback, time_steps,
-                     cushion_installed, main_body_factor, mujoco, pulse_force, python_callback)
+                     cushion_callback, cushion_installed, main_body_factor, mujoco, pulse_force, python_callback,
+                     time_steps, verify_cushion)
 
 #: ``timestep = "auto"``: this fraction of the chain's explicit limit; halving or quartering the step moved the
 #: peaks by < 0.08 % (N = 10, all scenarios), the chain's spatial error dominates
@@ -335,9 +335,10 @@ def _highest_frequency(beam, links: int, rotary_inertia: bool, calibration: Cali
 
 
 # ---------------------------------------------------------------------------------------------- simulate
-def _simulate(scenario: Scenario, settings: dict, model, engine: str = "mujoco") -> dict[str, np.ndarray]:
-    """Step over the window; sample state, accelerations and the clamp torque at the same instants."""
-    data = mujoco.MjData(model)
+def _simulate(scenario: Scenario, settings: dict, model, engine: str = "mujoco", data=None) -> dict[str, np.ndarray]:
+    """Step over the window; sample state, accelerations and the clamp torque at the same instants (on ``data``,
+    reset to the keyframe first, or a new ``mjData``)."""
+    data = mujoco.MjData(model) if data is None else data
     mujoco.mj_resetDataKeyframe(model, data, model.key("impact").id)
     _, every, n_samples = step_plan(scenario, settings)
     slide, hinges = model.joint("drop"), _hinges(model)
@@ -488,8 +489,10 @@ class MujocoEngine(MujocoBase):
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         model = _compile(drop_spec(scenario, settings))
         callback, kind = cushion_callback(scenario, settings["callback"])
+        data = mujoco.MjData(model)
         with cushion_installed(callback):
-            raw = _simulate(scenario, settings, model)
+            verify_cushion(self.name, model, data, scenario, kind)  # the compiled callback is the law, or no run
+            raw = _simulate(scenario, settings, model, self.name, data)
         check_curve_range(scenario, raw["y1"])
         calibration = _calibration(scenario, settings)
         return TimeHistory(

@@ -16,6 +16,16 @@ type.  The cushion's gain is 0, so ``biasprm[1] = e = 0`` (a linear cushion, or 
 ``e`` is 0) made it "position-like" with kp = 0: the unilateral flag that lay in slot 2 became ``-0``, and the
 compiled callback ran a bilateral cushion that pulled the product back after lift-off, while the Python
 callback (which reads the scenario, not ``biasprm``) was right (issue 21).
+
+Every run of the compiled callback is guarded (:func:`verify_cushion`): before stepping, the model's own
+``biasprm`` and curve numeric are checked against what :func:`cushion_bias` and :func:`curve_numeric` wrote, and
+the installed callback is evaluated through the run's ``mjModel`` / ``mjData`` on a few hundred states (both
+signs of y1 and y1_t, zero, every curve knot and midpoint, beyond the curve, lift-off states, the pulse's times)
+against the Python law of :func:`cushion_law`; a disagreement beyond round-off fails the run with an
+:class:`~crossval.errors.EngineFailure` saying where and why, instead of returning its numbers.  Measured cost
+(this 2-core machine, best of 20): 0.3 ms for the cubic law (153 states; 0.10 % of hao_chen_2015's 0.30 s chain
+drop, 0.02 % of its flex drop), 1.6 ms for tabulated_cushion's 33-point curve (705 states; 0.39 % of its 0.42 s
+chain drop, 0.11 % of the flex one); whole runs with and without it are within timing noise.
 """
 
 from __future__ import annotations
@@ -80,7 +90,7 @@ def pulse_force(scenario: Scenario):
 #: docstring), which the cushion's zero gain meets whenever ``e = 0``
 BIAS_K0, BIAS_E, BIAS_MUJOCO_DAMPRATIO, BIAS_UNILATERAL, BIAS_DAMPING, BIAS_CURVE, BIAS_CURVE_ID, BIAS_PULSE, \
     BIAS_AMPLITUDE, BIAS_DURATION = range(10)
-#: the slots' names, for the C source and for messages
+#: the slots' names, for the C source and for the guard's messages
 BIAS_SLOTS = ("k0", "e", "mujoco_dampratio", "unilateral", "damping", "curve", "curve_id", "pulse", "amplitude",
               "duration")
 #: name of the numeric element holding a measured cushion curve (count, compressions, forces, PCHIP slopes)
@@ -165,7 +175,7 @@ def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "
             spec.add_actuator(name="pulse", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrllimited=False)
         return
     if kind == "actuator":
-        curve_id = len(spec.numerics)  # the numeric's id once compiled (ids follow the order)
+        curve_id = len(spec.numerics)  # the numeric's id once compiled (ids follow the order; verify_cushion checks)
         if not scenario.cushion.is_cubic:
             spec.add_numeric(name=CURVE_NUMERIC, data=curve_numeric(scenario))
         spec.add_actuator(name="cushion", target=slide, trntype=mujoco.mjtTrn.mjTRN_JOINT,
@@ -298,19 +308,36 @@ def _build_c_callback():
     return lib, ctypes.cast(lib.crossval_cushion_bias, signature)
 
 
-def python_callback(scenario: Scenario):
-    """Cushion bias ``-F(y1)`` as a Python callback (MuJoCo calls it once per actuator per forward)."""
+def cushion_law(scenario: Scenario):
+    """The actuator's bias as a function of the slide's state, ``law(y1, y1_t, t) -> -F`` (scalars or arrays):
+    :meth:`Cushion.force` scaled for one-way coupling, a measured curve continued linearly beyond its end as the C
+    callback continues it (the engine fails such a run afterwards, :func:`check_curve_range`: an exception cannot
+    cross MuJoCo's C stack), or the prescribed pulse ``-F(t)`` (:func:`pulse_force`).  The Python callback and the
+    compiled callback's guard (:func:`verify_cushion`) both evaluate this."""
     if scenario.excitation.prescribed:
         pulse = pulse_force(scenario)
-        return lambda model, data, actuator_id: pulse(float(data.time))
+
+        def law(y1, velocity, t):
+            return np.vectorize(pulse, otypes=[float])(t) if np.ndim(t) else pulse(float(t))
+
+        return law
     cushion, factor = scenario.cushion, main_body_factor(scenario)
-    # beyond a curve's end the run goes on (linearly, as in C) and the engine fails it afterwards, naming the
-    # compression: an exception cannot cross MuJoCo's C stack
     continued = dataclasses.replace(cushion, extrapolate="linear") if not cushion.is_cubic else cushion
 
+    def law(y1, velocity, t=0.0):
+        return -factor * continued.force(y1, velocity)
+
+    return law
+
+
+def python_callback(scenario: Scenario):
+    """Cushion bias ``-F(y1)`` as a Python callback (MuJoCo calls it once per actuator per forward)."""
+    law = cushion_law(scenario)
+    if scenario.excitation.prescribed:
+        return lambda model, data, actuator_id: law(0.0, 0.0, float(data.time))
+
     def bias(model, data, actuator_id):
-        return -factor * continued.force(float(data.actuator_length[actuator_id]),
-                                         float(data.actuator_velocity[actuator_id]))
+        return law(float(data.actuator_length[actuator_id]), float(data.actuator_velocity[actuator_id]))
 
     return bias
 
@@ -324,6 +351,134 @@ def cushion_callback(scenario: Scenario, kind: str):
         if kind == "c":
             raise SettingsError("mujoco.callback: 'c' needs a C compiler (cc) and the mujoco headers; use 'python'")
     return python_callback(scenario), "python"
+
+
+# ---------------------------------------------------------------------------------------------- the guard
+#: the compiled callback against the Python law, relative to the largest |force| among the guard's states: the two
+#: evaluate the same formulas in double precision (C: the Hermite form of the PCHIP pieces and the pre-scaled
+#: one-way coefficients; scipy: the pieces' power form, the factor applied after), measured <= 4e-16 on every shipped
+#: scenario and ~400 generated ones (tests/test_mujoco_guard.py); a different law differs by O(1)
+GUARD_RTOL = 1e-9
+#: states also run through the whole of ``mj_forward`` (slide qpos / qvel -> transmission -> bias): the rest go
+#: through MuJoCo's actuation stage alone (``mj_fwdActuation``, ~1 µs against 10-50 µs for ``mj_forward``)
+GUARD_FULL_STATES = 4
+
+
+def guard_states(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(y1, y1_t, t) at which :func:`verify_cushion` evaluates the callback: y1 and y1_t of both signs and zero,
+    small, up to the peak compression and beyond it (4 x), every curve knot, just past it and the midpoints,
+    beyond the curve's end; lift-off states (y1 > 0 moving up, y1 < 0 either way); a pulse's times (before, on,
+    after it)."""
+    v0 = scenario.initial_velocity
+    if scenario.excitation.prescribed:
+        T = scenario.excitation.duration
+        t = np.r_[-1e-9 * T, np.linspace(0.0, T, 17), T * (1 + 1e-12), 1.5 * T, scenario.drop.duration]
+        y = np.r_[0.0, 0.01, -0.01]
+        t, y = np.repeat(t, y.size), np.tile(y, t.size)
+        return y, np.where(y > 0, v0, -v0), t
+    cushion, beam = scenario.cushion, scenario.beam
+    if cushion.is_cubic:
+        from ...reference.modes import duffing_amplitude
+
+        mass = scenario.main_body.mass + (0.0 if scenario.one_way else beam.beam_mass + beam.tip_mass)
+        reach = (duffing_amplitude(mass, cushion.k0, cushion.e, v0) if cushion.k0 > 0 or cushion.e > 0
+                 else v0 * scenario.drop.duration)
+    else:
+        reach = float(cushion.curve_table[-1][0])
+    sizes = reach * np.array([1e-9, 0.01, 0.25, 0.5, 1.0, 1.5, 2.0, 4.0])
+    y_grid = np.r_[0.0, sizes, -sizes]
+    v_grid = v0 * np.array([0.0, 1e-6, -1e-6, 0.1, -0.1, 1.0, -1.0, 3.0, -3.0])
+    y, v = np.repeat(y_grid, v_grid.size), np.tile(v_grid, y_grid.size)
+    if not cushion.is_cubic:
+        x = np.asarray(cushion.curve_table, dtype=float)[:, 0]
+        knots = np.r_[x, x * (1 + 1e-9), 0.5 * (x[1:] + x[:-1])]
+        y_knots = np.r_[knots, -knots]
+        v_knots = v0 * np.array([0.0, -0.1, 1.0])
+        y = np.r_[y, np.repeat(y_knots, v_knots.size)]
+        v = np.r_[v, np.tile(v_knots, y_knots.size)]
+    return y, v, np.zeros_like(y)
+
+
+def _model_problems(model, scenario: Scenario, actuator: int) -> list[str]:
+    """What in the compiled model differs from what :func:`add_cushion` wrote (biasprm, gain, the curve)."""
+    problems = []
+    curve_id = 0
+    if not scenario.cushion.is_cubic and not scenario.excitation.prescribed:
+        curve_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, CURVE_NUMERIC)
+        if curve_id < 0:
+            problems.append(f"the model has no numeric '{CURVE_NUMERIC}' (the measured curve)")
+        else:
+            adr, size = model.numeric_adr[curve_id], model.numeric_size[curve_id]
+            held, wrote = model.numeric_data[adr:adr + size], np.asarray(curve_numeric(scenario))
+            if held.shape != wrote.shape or not np.array_equal(held, wrote):
+                problems.append(f"its numeric '{CURVE_NUMERIC}' is not the curve crossval wrote")
+    wrote, held = cushion_bias(scenario, max(curve_id, 0)), model.actuator_biasprm[actuator]
+    for slot in np.nonzero(held != wrote)[0]:
+        name = BIAS_SLOTS[slot] if slot < len(BIAS_SLOTS) else "unused"
+        problems.append(f"biasprm[{slot}] ({name}) is {float(held[slot])!r} in the compiled model, crossval wrote "
+                        f"{float(wrote[slot])!r}")
+    if (np.any(model.actuator_gainprm[actuator] != 0)
+            or model.actuator_biastype[actuator] != mujoco.mjtBias.mjBIAS_USER):
+        problems.append("the actuator's gain is not zero or its bias is not the user bias")
+    return problems
+
+
+def verify_cushion(engine: str, model, data, scenario: Scenario, kind: str) -> None:
+    """Fail the run (:class:`EngineFailure`) unless the installed compiled callback computes the cushion law.
+
+    Call it with the callback installed (inside :func:`cushion_installed`), on the run's own ``mjModel`` and
+    ``mjData``, before stepping (the run resets ``data`` to its keyframe afterwards).  It checks that the model holds
+    what crossval wrote (``biasprm``, gain, the curve's numeric), then evaluates the bias through MuJoCo at the
+    :func:`guard_states` (a few through the whole ``mj_forward``, the rest through ``mj_fwdActuation``) against
+    :func:`cushion_law`, to :data:`GUARD_RTOL` of the largest force.  ``kind = "python"``: nothing to check (the
+    Python callback *is* the law, and reads no ``biasprm``).
+    """
+    if kind != "c":
+        return
+    actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "cushion")
+    if actuator < 0:
+        raise EngineFailure(f"{engine}: the model has no actuator 'cushion' for the compiled cushion callback")
+    problems = _model_problems(model, scenario, actuator)
+    y, v, t = guard_states(scenario)
+    expected = np.asarray(cushion_law(scenario)(y, v, t), dtype=float)
+    got = np.empty_like(expected)
+    slide = model.joint("drop")
+    qpos, dof = slide.qposadr[0], slide.dofadr[0]
+    for i in range(min(GUARD_FULL_STATES, y.size)):  # the whole pipeline: the slide's state reaches the bias
+        data.qpos[:], data.qvel[:] = model.qpos0, 0.0
+        data.qpos[qpos], data.qvel[dof], data.time = y[i], v[i], t[i]
+        mujoco.mj_forward(model, data)
+        got[i] = data.actuator_force[actuator]
+        if data.actuator_length[actuator] != y[i] or data.actuator_velocity[actuator] != v[i]:
+            problems.append(f"the actuator's length / velocity ({float(data.actuator_length[actuator])!r}, "
+                            f"{float(data.actuator_velocity[actuator])!r}) are not the slide's ({float(y[i])!r}, "
+                            f"{float(v[i])!r})")
+    length, velocity, force = data.actuator_length, data.actuator_velocity, data.actuator_force
+    for i in range(GUARD_FULL_STATES, y.size):  # MuJoCo's actuation stage calls the installed callback
+        length[actuator], velocity[actuator], data.time = y[i], v[i], t[i]
+        mujoco.mj_fwdActuation(model, data)
+        got[i] = force[actuator]
+    scale = float(np.max(np.abs(expected))) if expected.size else 0.0
+    tolerance = GUARD_RTOL * scale
+    bad = np.nonzero(~(np.abs(got - expected) <= tolerance))[0]
+    if not problems and not bad.size:
+        return
+    said = []
+    if bad.size:
+        worst = bad[np.argmax(np.where(np.isfinite(got[bad]), np.abs(got[bad] - expected[bad]), np.inf))]
+        said.append(f"at {bad.size} of {y.size} states the compiled callback's bias differs from the law "
+                    f"(Cushion.force): worst at y1 = {y[worst]:.6g} m, y1_t = {v[worst]:.6g} m/s, t = "
+                    f"{t[worst]:.6g} s, compiled {got[worst] + 0.0:.9g} N against {expected[worst] + 0.0:.9g} N "
+                    f"(tolerance {tolerance:.3g} N, {GUARD_RTOL:g} of the largest force)")
+    why = problems or ["the model holds what crossval wrote (cushion_bias, curve_numeric): those parameters or the "
+                       f"compiled library {_library_path()} compute another law"]
+    raise EngineFailure(f"{engine}: cushion callback check failed: {'; '.join(said + why)}; the run is refused "
+                        "rather than return its numbers (--opt callback=python runs the Python law)")
+
+
+def _library_path() -> str:
+    entry = _C_CALLBACK[0] if _C_CALLBACK else None
+    return entry[0]._name if entry else "(none loaded)"
 
 
 def check_curve_range(scenario: Scenario, main_disp) -> None:

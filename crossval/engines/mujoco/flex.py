@@ -104,7 +104,7 @@ from ...scenario import Scenario
 from ..base import Capabilities, Setting
 from .chain import cushion_frequency
 from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, cushion_callback,
-                     cushion_installed, main_body_factor, mujoco, time_steps)
+                     cushion_installed, main_body_factor, mujoco, time_steps, verify_cushion)
 
 #: ``timestep = "auto"``: this fraction of the explicit stability limit (highest frequency of the flex)
 AUTO_STEP_FRACTION = 0.9
@@ -352,10 +352,11 @@ def drop_spec(scenario: Scenario, settings: dict) -> mujoco.MjSpec:
 
 
 # ---------------------------------------------------------------------------------------------- simulate
-def _simulate(scenario: Scenario, settings: dict, model) -> dict[str, np.ndarray]:
-    """Step over the window; sample the slide, the tip and the clamp moment at the same instants."""
+def _simulate(scenario: Scenario, settings: dict, model, data=None) -> dict[str, np.ndarray]:
+    """Step over the window; sample the slide, the tip and the clamp moment at the same instants (on ``data``,
+    reset to the keyframe first, or a new ``mjData``)."""
     segments = settings["segments"]
-    data = mujoco.MjData(model)
+    data = mujoco.MjData(model) if data is None else data
     mujoco.mj_resetDataKeyframe(model, data, model.key("impact").id)
     _, every, n_samples = step_plan(scenario, settings)
     slide = model.joint("drop")
@@ -472,8 +473,10 @@ class FlexEngine(MujocoBase):
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
         model = _compile(drop_spec(scenario, settings))
         callback, kind = cushion_callback(scenario, settings["callback"])
+        data = mujoco.MjData(model)
         with cushion_installed(callback):
-            raw = _simulate(scenario, settings, model)
+            verify_cushion(self.name, model, data, scenario, kind)  # the compiled callback is the law, or no run
+            raw = _simulate(scenario, settings, model, data)
         return TimeHistory(
             time=raw["time"], channels=_channels(scenario, raw), engine=self.name, scenario=scenario.name,
             settings={"timestep_used": model.opt.timestep, "callback_used": kind},
