@@ -103,8 +103,8 @@ from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting
 from .chain import cushion_frequency
-from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, cushion_callback,
-                     cushion_installed, main_body_factor, mujoco, time_steps, verify_cushion)
+from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
+                     cushion_callback, cushion_installed, main_body_factor, mujoco, time_steps, verify_cushion)
 
 #: ``timestep = "auto"``: this fraction of the explicit stability limit (highest frequency of the flex)
 AUTO_STEP_FRACTION = 0.9
@@ -477,6 +477,7 @@ class FlexEngine(MujocoBase):
         with cushion_installed(callback):
             verify_cushion(self.name, model, data, scenario, kind)  # the compiled callback is the law, or no run
             raw = _simulate(scenario, settings, model, data)
+        check_curve_range(scenario, raw["y1"])  # beyond a curve's end the callback went on linearly: fail it now
         return TimeHistory(
             time=raw["time"], channels=_channels(scenario, raw), engine=self.name, scenario=scenario.name,
             settings={"timestep_used": model.opt.timestep, "callback_used": kind},
