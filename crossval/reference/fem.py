@@ -11,12 +11,15 @@ so the main body moves as if alone and drives the beam through ``-y1_tt M E``.
 The beam is linear and only ``y1`` meets the nonlinearity, so one step of the trapezoidal (Newmark average
 acceleration, A-stable, second order, energy conserving for the linear part) rule is a fixed linear map of the
 state plus the cushion force times a fixed vector: ``x_{k+1} = T x_k - F(y1_{k+1}) b``.  The implicit equation
-reduces to one scalar monotone equation for ``y1_{k+1}``, solved by Newton.
+reduces to one scalar monotone equation for ``y1_{k+1}``, solved by Newton safeguarded by its bracket
+(``cushion_solver``; ``cushion_force_solver`` for a curve or a viscous cushion).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import struct
 from dataclasses import dataclass
 from typing import Callable
 
@@ -59,17 +62,109 @@ def coupled_system(scenario, n_elements: int) -> CoupledSystem:
     return CoupledSystem(mass, stiffness, stiff_full[1, free].copy(), mass_full[1, free].copy(), float(rigid[1]))
 
 
-#: Newton on the scalar cushion equation: from the previous step's extrapolation it converges quadratically in 2-4
-#: iterations; 60 only bounds a pathological case. The step test is relative to |y| (plus 1e-9 m, far below any
-#: compression that matters) at 1e-15, a few ulps: the root is then exact to round-off.
-NEWTON_MAX_ITERATIONS = 60
-NEWTON_RELATIVE_STEP = 1e-15
+#: The cushion equations (``cushion_solver``, ``cushion_force_solver``, the batched ``_Newton``) are monotone in one
+#: unknown, so each has one root in a bracket known before any iteration.  Newton from the extrapolated guess reaches
+#: round-off in 2-3 iterations on every step; after ``NEWTON_ITERATIONS`` without it (a kink, a jump, a wild guess)
+#: the bracketed solve :func:`_bracketed_root` takes over, which cannot fail.  A residual is zero to round-off when it
+#: is within ``RESIDUAL_ROUNDING`` times the sum of the magnitudes of its terms: each of its few roundings (PCHIP's
+#: Horner sum and the argument's own rounding through the law's slope included) errs by at most one unit roundoff
+#: (2^-53) of those terms; 64 of them is a margin, not a precision: the Newton step taken after the test carries the
+#: result to round-off whatever the margin (quadratic convergence).
+NEWTON_ITERATIONS = 8
+RESIDUAL_ROUNDING = 64 * 2.0**-53
+#: :func:`_bracketed_root`'s bound.  Of two consecutive iterations one at least halves the count of doubles in the
+#: bracket (it does, or the next bisects that count), and a bracket of finite ends holds fewer than 2^64 doubles:
+#: after 2 * 64 iterations its ends are adjacent doubles and it has returned; the bound is never reached.
+BRACKET_ITERATIONS = 2 * 64 + 2
+
+_DOUBLE = struct.Struct("<d")
+_INT64 = struct.Struct("<q")
+
+
+def _ordinal(x: float) -> int:
+    """Rank of the double ``x`` among all doubles (+0 and -0 are both 0): adjacent doubles differ by 1."""
+    bits = _INT64.unpack(_DOUBLE.pack(x))[0]
+    return bits if bits >= 0 else -(bits & 0x7FFF_FFFF_FFFF_FFFF)
+
+
+def _from_ordinal(rank: int) -> float:
+    value = _DOUBLE.unpack(_INT64.pack(abs(rank)))[0]
+    return -value if rank < 0 else value
+
+
+def _bisection_point(lo: float, hi: float) -> float:
+    """The double halfway between ``lo`` and ``hi`` in rank: it halves the count of doubles in the bracket, so a
+    bracket [0, 1e-2] around a root at 1e-300 is as quick as one around 5e-3 (a value midpoint would take ~1000)."""
+    return _from_ordinal((_ordinal(lo) + _ordinal(hi)) // 2)
+
+
+def _bracketed_root(residual, lo: float, hi: float, x: float) -> float:
+    """The root of the nondecreasing ``residual`` in ``[lo, hi]`` (``residual(lo) <= 0 <= residual(hi)``) to round-off.
+
+    ``residual(x) -> (value, slope, rounding)``: the value, its derivative (> 0) and a bound of the
+    value's rounding error.  Newton from the best point so far (smallest |value|), the Brent-like safeguard: an
+    iteration that does not at least halve the bracket -- counted in doubles -- is followed by a bisection, as is a
+    Newton step that would leave the bracket.  It returns at a value within its rounding (after one more Newton step,
+    kept in the bracket), at an exact zero, or at a bracket of adjacent doubles (the root to the last bit, or the
+    jump of a law that is discontinuous there: the end of the smaller |value|).  The iteration bound
+    ``BRACKET_ITERATIONS`` is never reached (its comment).
+    """
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise EngineFailure(f"fem: the cushion equation has no finite bracket [{lo!r}, {hi!r}] (the run diverged)")
+    count = _ordinal(hi) - _ordinal(lo)
+    if count <= 1:
+        return min(max(x, lo), hi) if x == x else lo
+    if not lo < x < hi:
+        x = _bisection_point(lo, hi)
+    value_lo, value_hi = -math.inf, math.inf  # the ends' residuals (unknown: unbounded)
+    best = None
+    for _ in range(BRACKET_ITERATIONS):
+        value, slope, rounding = residual(x)
+        if abs(value) <= rounding:
+            return min(max(x - value / slope, lo), hi) if math.isfinite(value / slope) else x
+        if value > 0.0:
+            hi, value_hi = x, value
+        elif value < 0.0:
+            lo, value_lo = x, value
+        else:
+            raise EngineFailure(f"fem: the cushion residual is not a number at {x!r} (the run diverged)")
+        if best is None or abs(value) < abs(best[1]):
+            best = (x, value, slope)
+        previous, count = count, _ordinal(hi) - _ordinal(lo)
+        if count <= 1:  # adjacent doubles: the sign changes between them
+            return lo if -value_lo <= value_hi else hi
+        candidate = best[0] - best[1] / best[2]
+        x = candidate if 2 * count <= previous and lo < candidate < hi else _bisection_point(lo, hi)
+    raise EngineFailure(f"fem: the bracketed cushion solve exceeded {BRACKET_ITERATIONS} iterations")  # unreachable
+
+
+def _cubic_root(c: float, b: float, k0: float, e: float, y: float) -> float:
+    """The root of ``y + b (k0 y + e y^3) = c`` (b > 0, k0 > 0, e >= 0) by :func:`_bracketed_root`, from ``y``.
+
+    Bracket: ``F(y)`` has the sign of ``y`` and ``|F(y)| >= k0 |y|``, so the root lies between 0 and
+    ``c / (1 + b k0)``.  (A unilateral cushion's root for c > 0 is this one: it is positive.)
+    """
+    if not math.isfinite(c):
+        raise EngineFailure(f"fem: the predicted main-body displacement is {c!r} (the run diverged)")
+    edge = c / (1.0 + b * k0)
+    lo, hi = (0.0, edge) if c >= 0.0 else (edge, 0.0)
+    magnitude = abs(c)
+
+    def residual(y):
+        force = (k0 + e * y * y) * y
+        return (y + b * force - c, 1.0 + b * (k0 + 3.0 * e * y * y),
+                RESIDUAL_ROUNDING * (abs(y) + b * abs(force) + magnitude))
+
+    return _bracketed_root(residual, lo, hi, y)
 
 
 def cushion_solver(cushion) -> Callable[[float, float, float], tuple[float, float]]:
-    """Solver of ``y + b F(y) = c`` (b > 0, F nondecreasing: one root) by safeguarded Newton -> (y, F(y)).
+    """Solver of ``y + b F(y) = c`` (b > 0, F = k0 y + e y^3 nondecreasing: one root) -> (y, F(y)).
 
-    Plain floats in a closure: this runs once per time step.
+    Newton from ``guess``, stopping once the residual is zero to round-off (``RESIDUAL_ROUNDING`` of its terms,
+    ``|y| + b |F| + |c|``, which is ``2 |c|`` there: the sign of F is the sign of y), then one more Newton step;
+    :func:`_cubic_root` (bracketed) if that takes more than ``NEWTON_ITERATIONS``.  Plain floats in a closure: this
+    runs once per time step.
     """
     k0, e, unilateral = float(cushion.k0), float(cushion.e), cushion.contact == "unilateral"
 
@@ -77,18 +172,17 @@ def cushion_solver(cushion) -> Callable[[float, float, float], tuple[float, floa
         if unilateral:
             if c <= 0.0:
                 return c, 0.0  # out of contact: no cushion force at the root
-            guess = max(guess, 0.0)
+            guess = max(guess, 0.0)  # from y >= 0 Newton stays in y > 0, where the cubic is the law
+        rounding = 2.0 * RESIDUAL_ROUNDING * abs(c)
         y = guess
-        for _ in range(NEWTON_MAX_ITERATIONS):
+        for _ in range(NEWTON_ITERATIONS):
             y2 = y * y
-            force = (k0 + e * y2) * y
-            step = (y + b * force - c) / (1.0 + b * (k0 + 3.0 * e * y2))
-            y -= step
-            if unilateral and y < 0.0:
-                y = 0.0
-            if abs(step) <= NEWTON_RELATIVE_STEP * (abs(y) + 1e-9):
+            residual = y + b * ((k0 + e * y2) * y) - c
+            y -= residual / (1.0 + b * (k0 + 3.0 * e * y2))
+            if abs(residual) <= rounding:
                 return y, (k0 + e * y * y) * y
-        raise EngineFailure(f"fem: Newton on the cushion law did not converge in {NEWTON_MAX_ITERATIONS} iterations")
+        y = _cubic_root(c, b, k0, e, y)
+        return y, (k0 + e * y * y) * y
 
     return solve
 
@@ -107,22 +201,36 @@ def cushion_force_solver(cushion, gain_y: float, gain_v: float):
     """Solver of the new step's cushion force ``F = F(y, v)`` with ``y = c_y - gain_y F`` and ``v = c_v - gain_v F``
     (general laws: a measured curve, viscous damping, unilateral contact).
 
-    ``G(F) = F - F(y(F), v(F))`` is strictly increasing (the cushion force grows with y and v, which fall with F),
-    so it has one root; Newton from the last step's force, safeguarded by a bracket that bisection keeps.
+    ``G(F) = F - F(y(F), v(F))`` is increasing (the cushion force does not fall with y or v, which fall with F), so it
+    changes sign once, between 0 and ``F0 = F(c_y, c_v)``: ``G(0) = -F0`` and ``G(F0) = F0 - F(y(F0), v(F0))`` have
+    opposite signs.  (A unilateral viscous cushion touching down at a speed jumps from 0 to ``c v``: ``G`` jumps too,
+    and the solution is where it changes sign, the main body at the cushion's surface.)  Newton from the last step's
+    force, stopping at a residual zero to round-off (``RESIDUAL_ROUNDING`` of its terms: the law's, and those of y
+    and v through the law's slopes), then one more step; :func:`_bracketed_root` if a step leaves the bracket or
+    ``NEWTON_ITERATIONS`` do not reach round-off.
     """
+    if not (gain_y > 0.0 and gain_v >= 0.0):
+        raise ValueError(f"cushion_force_solver: the gains must be > 0 and >= 0, got {gain_y!r}, {gain_v!r}")
     damping = float(cushion.damping)
+    unilateral = cushion.contact == "unilateral"
     strict = cushion
     # the bracket may probe compressions the solution never reaches: probe a linearly continued curve, and hold
     # only the solution to the table's end
     cushion = dataclasses.replace(cushion, extrapolate="linear") if not cushion.is_cubic else cushion
+    elastic, stiffness = cushion.elastic, cushion.elastic_stiffness
 
     def residual(force, c_y, c_v):
         y, v = c_y - gain_y * force, c_v - gain_v * force
-        value = force - cushion.force(y, v)
-        slope = 1.0
-        if cushion.contact != "unilateral" or (y > 0 and cushion.elastic(y) + damping * v > 0):
-            slope += gain_y * cushion.elastic_stiffness(y) + gain_v * damping
-        return value, slope
+        if unilateral and y <= 0.0:
+            return force, 1.0, RESIDUAL_ROUNDING * abs(force)  # out of contact: no force, G = F exactly
+        el = elastic(y)
+        k = stiffness(y)
+        law = el + damping * v
+        rounding = RESIDUAL_ROUNDING * (abs(force) + abs(el) + damping * abs(v) + k * (abs(c_y) + gain_y * abs(force))
+                                        + damping * (abs(c_v) + gain_v * abs(force)))
+        if unilateral and law <= 0.0:
+            return force, 1.0, rounding  # a unilateral cushion cannot pull
+        return force - law, 1.0 + gain_y * k + gain_v * damping, rounding
 
     def checked(force: float, c_y: float) -> float:
         if strict is not cushion:
@@ -130,27 +238,29 @@ def cushion_force_solver(cushion, gain_y: float, gain_v: float):
         return force
 
     def solve(c_y: float, c_v: float, guess: float) -> float:
-        low = 0.0 if cushion.contact == "unilateral" else -abs(cushion.force(-abs(c_y), -abs(c_v))) - 1.0
-        high = max(abs(cushion.force(abs(c_y), abs(c_v))), 0.0) + 1.0
-        while residual(low, c_y, c_v)[0] > 0:
-            low = 2 * low - 1.0
-        while residual(high, c_y, c_v)[0] < 0:
-            high = 2 * high + 1.0
-        force = min(max(guess, low), high)
-        for _ in range(NEWTON_MAX_ITERATIONS):
-            value, slope = residual(force, c_y, c_v)
-            if value > 0:
-                high = force
-            else:
-                low = force
+        if not (abs(c_y) < math.inf and abs(c_v) < math.inf):
+            raise EngineFailure(f"fem: the predicted main-body motion is not finite (y1 = {c_y!r}, y1_t = {c_v!r}): "
+                                "the run diverged")
+        edge = float(cushion.force(c_y, c_v))
+        if edge == 0.0:
+            return checked(0.0, c_y)  # G(0) = 0: out of contact, or pulling on a unilateral cushion
+        lo, hi = (0.0, edge) if edge > 0.0 else (edge, 0.0)
+        force = min(max(guess, lo), hi)
+        for _ in range(NEWTON_ITERATIONS):
+            value, slope, rounding = residual(force, c_y, c_v)
             step = value / slope
-            candidate = force - step
-            if abs(step) <= NEWTON_RELATIVE_STEP * (abs(candidate) + 1e-9):
-                return checked(candidate, c_y)
-            force = candidate if low <= candidate <= high else 0.5 * (low + high)
-            if high - low <= NEWTON_RELATIVE_STEP * (abs(force) + 1e-9):
-                return checked(force, c_y)
-        raise EngineFailure(f"fem: the cushion force did not converge in {NEWTON_MAX_ITERATIONS} iterations")
+            if abs(value) <= rounding:
+                return checked(min(max(force - step, lo), hi), c_y)
+            if value > 0.0:
+                hi = force
+            elif value < 0.0:
+                lo = force
+            else:
+                break  # not a number: the bracketed solve says why
+            force -= step
+            if not lo <= force <= hi:
+                break
+        return checked(_bracketed_root(lambda f: residual(f, c_y, c_v), lo, hi, force), c_y)
 
     return solve
 
@@ -546,12 +656,13 @@ class _Members:
 
 
 class _Newton:
-    """``cushion_solver`` on a vector of members: the same Newton iteration, guess, test and safeguards, each member
-    stopping at its own convergence; the residual of ``y + g F(y) = c`` is evaluated as ``(a + b y^2) y - c`` with
-    ``a = 1 + g k0``, ``b = g e`` (the same equation, fewer operations per member)."""
+    """``cushion_solver`` on a vector of members: the same Newton iteration, guess and test, each member stopping at
+    its own convergence, a member that has not after ``NEWTON_ITERATIONS`` solved alone by :func:`_cubic_root`; the
+    residual of ``y + g F(y) = c`` is evaluated as ``(a + b y^2) y - c`` with ``a = 1 + g k0``, ``b = g e`` (the same
+    equation, fewer operations per member)."""
 
     def __init__(self, members: _Members, gain: np.ndarray):
-        self.k0, self.e = members.k0, members.e
+        self.k0, self.e, self.gain = members.k0, members.e, gain
         self.a = 1.0 + gain * members.k0
         self.b = gain * members.e
         self.unilateral = members.unilateral
@@ -562,34 +673,38 @@ class _Newton:
         self.n_steps = members.n_steps
         self._active, self._test = np.empty(count, bool), np.empty(count, bool)
         self._t, self._r, self._new = np.empty(count), np.empty(count), np.empty(count)
+        self._size, self._rounding = np.empty(count), np.empty(count)
 
     def __call__(self, c: np.ndarray, step: int) -> np.ndarray:
         """The new step's cushion force for the predicted main-body displacements ``c`` at step ``step``.
 
         The convergence test (``cushion_solver``'s) runs from the second iteration on: from the extrapolated guess
         the first Newton step is never below it (measured: two iterations on every step of the baseline), and a
-        member that stops takes no further step.
+        member that stops takes no further step.  A unilateral member starts from y >= 0, where Newton stays
+        (``cushion_solver``): with c > 0 the cubic is its law there, with c <= 0 it is out of contact (y = c, F = 0).
         """
         a, b, uni = self.a, self.b, self.unilateral
-        t, r, test, active = self._t, self._r, self._test, self._active
+        t, r, size, test, active = self._t, self._r, self._size, self._test, self._active
+        rounding = np.abs(c, out=self._rounding)
+        rounding *= 2.0 * RESIDUAL_ROUNDING
         y = self.y_now * 2.0
         y -= self.y_prev
         if self.any_unilateral:
             out = uni & (c <= 0.0)
             y[uni & (y < 0.0)] = 0.0
         new = self._new
-        for iteration in range(NEWTON_MAX_ITERATIONS):
+        for iteration in range(NEWTON_ITERATIONS):
             np.multiply(y, y, out=t)
             t *= b
             np.add(t, a, out=r)
             r *= y
             r -= c
+            if iteration:
+                np.abs(r, out=size)
             t *= 3.0
             t += a
             r /= t
             np.subtract(y, r, out=new)
-            if self.any_unilateral:
-                new[uni & (new < 0.0)] = 0.0
             if iteration == 0:
                 y, new = new, y
                 continue
@@ -602,18 +717,14 @@ class _Newton:
                     active = None
             else:
                 np.copyto(y, new, where=active)
-            np.abs(r, out=r)
-            np.abs(y, out=t)
-            t += 1e-9
-            t *= NEWTON_RELATIVE_STEP
             if active is None:
-                active = np.greater(r, t, out=self._active)
+                active = np.greater(size, rounding, out=self._active)
             else:
-                active &= r > t
+                active &= size > rounding
             if not active.any():
                 break
         else:
-            self.failed |= active & (step <= self.n_steps)
+            self._bracketed(y, c, active & (step <= self.n_steps))
         self._new = new
         force = y * y
         force *= self.e
@@ -624,6 +735,17 @@ class _Newton:
             force[out] = 0.0
         self.y_prev, self.y_now = self.y_now, y
         return force
+
+    def _bracketed(self, y: np.ndarray, c: np.ndarray, members: np.ndarray) -> None:
+        """``members`` (a mask) that Newton did not bring to round-off: each by :func:`_cubic_root`, from its ``y``;
+        a member whose prediction is not finite has diverged (NaN: its channels say so)."""
+        for i in np.flatnonzero(members):
+            try:
+                y[i] = _cubic_root(float(c[i]), float(self.gain[i]), float(self.k0[i]), float(self.e[i]), float(y[i]))
+            except EngineFailure:
+                if math.isfinite(float(c[i])):
+                    self.failed[i] = True
+                y[i] = math.nan
 
 
 class _Peaks:
@@ -928,8 +1050,8 @@ def _solve_batch(scenarios, n_elements: int, steps: np.ndarray, record: str, cha
 
 
 def _member_error(newton_failed: bool, finite: bool) -> str:
-    if newton_failed:
-        return f"fem: Newton on the cushion law did not converge in {NEWTON_MAX_ITERATIONS} iterations"
+    if newton_failed:  # unreachable (_bracketed_root cannot fail on a finite bracket), kept for the record's sake
+        return "fem: the bracketed cushion solve failed"
     return "" if finite else "fem: result holds NaN or inf (diverged)"
 
 
