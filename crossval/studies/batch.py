@@ -56,6 +56,8 @@ def first_bending_frequency(beams: Sequence) -> np.ndarray:
     def f(b):
         return 1.0 / np.cosh(b) + np.cos(b) + mu * b * (np.cos(b) * np.tanh(b) - np.sin(b))
 
+    # each pass halves the bracket until its ends are adjacent doubles (then hi - lo = ulp(hi) <= 2.2e-16 hi passes
+    # the test): from [1e-3, 1.88] that is at most log2(1.88 / (4e-16 * 1e-3)) < 63 passes, so 200 is never reached
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         below = f(mid) > 0
