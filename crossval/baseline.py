@@ -8,9 +8,11 @@ is what a reviewer reads in a diff: which peaks, settings or versions moved.
 
 Check (OpenFAST's ``pass_fail`` rule): a channel passes where ``|new - old| <= atol + rtol |old|`` at every
 stored time, ``atol = abs_frac * (max(old) - min(old))``. ``rtol`` and ``abs_frac`` per engine and channel come
-from the measured noise floor in ``tests/baselines/noise.json`` (:func:`measure_noise`: the same runs with one
-and with two BLAS threads, and a rerun), times :data:`NOISE_MARGIN`, never below :data:`MIN_RTOL` (a few float64
-roundings of a quantity built from ~1e4 steps).
+from the measured machine-to-machine noise floor in ``tests/baselines/noise.json`` (:func:`measure_noise`: every
+pair under other OpenBLAS kernels, two BLAS threads and numpy without AVX2, as other machines run it), times
+:data:`NOISE_MARGIN`, never below :data:`MIN_RTOL` (a few float64 roundings of a quantity built from ~1e4 steps).
+The check must stay sharp: a stored channel scaled by 1.0001 (0.01 %) fails it, which ``(2 abs_frac + rtol) <
+1e-4`` guarantees (the range is at most twice the largest value; tests/test_baselines.py checks it per engine).
 """
 
 from __future__ import annotations
@@ -33,8 +35,10 @@ from .result import CHANNELS, TimeHistory, jsonable
 #: period and mode 2 (0.5 ms) with 2.5; the check compares the same interpolation of both histories, so what the
 #: grid cannot resolve still has to agree
 SAMPLES = 250
-#: tolerance = this times the measured noise floor (one vs two BLAS threads, and a rerun)
+#: tolerance = this times the measured machine-to-machine noise floor
 NOISE_MARGIN = 10.0
+#: the smallest change of a stored channel the check must catch (relative to its largest value)
+SHARPNESS = 1e-4
 #: smallest rtol / abs_frac: 1e-9 is ~1e7 float64 roundings, what summation order alone can move a long recursion
 MIN_RTOL = 1e-9
 BASELINE_DIR = Path(__file__).resolve().parent.parent / "tests" / "baselines"
@@ -107,7 +111,7 @@ class ChannelTolerance:
 def tolerances(engine: str, folder: Path | None = None) -> dict[str, ChannelTolerance]:
     """Per channel: ``NOISE_MARGIN`` x the measured noise floor, at least ``MIN_RTOL``."""
     path = noise_path(folder)
-    measured = json.loads(path.read_text()).get(engine, {}) if path.is_file() else {}
+    measured = json.loads(path.read_text())["noise"].get(engine, {}) if path.is_file() else {}
     out = {}
     for channel in CHANNELS:
         noise = float(measured.get(channel, 0.0))
@@ -205,33 +209,87 @@ def runs(scenarios: Iterable[str] | None = None, engine_names: Iterable[str] | N
             yield name, engine, engines.run_safely(engine, scn, settings_errors_fail=True)
 
 
-def measure_noise(scenarios=None, engine_names=None, folder: Path | None = None) -> dict:
-    """The noise floor per engine and channel: max over scenarios of ``max|a - b| / range`` between this process
-    (the caller's BLAS threads) and a child with the other thread count, and a rerun here. Writes noise.json."""
+#: the configurations another machine would run with: OpenBLAS kernels (``OPENBLAS_CORETYPE``), BLAS threads and
+#: numpy's SIMD dispatch. Each runs in a child process; a kernel this CPU cannot execute (AVX-512 on a CPU without
+#: it) dies by SIGILL and is recorded as not measured, not as noise.
+MACHINE_CONFIGURATIONS = {
+    "default": {},
+    "Prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+    "Sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge"},
+    "Haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+    "Zen": {"OPENBLAS_CORETYPE": "Zen"},
+    "SkylakeX": {"OPENBLAS_CORETYPE": "SkylakeX"},
+    "2 BLAS threads": {"OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2", "MKL_NUM_THREADS": "2"},
+    "no AVX2 in numpy": {"NPY_DISABLE_CPU_FEATURES": "X86_V3"},
+}
+
+_CHILD = """
+import sys, numpy as np
+from crossval import baseline as b
+names, wanted, out = sys.argv[1].split(","), sys.argv[2].split(","), sys.argv[3]
+arrays = {}
+for s, e, o in b.runs(names, wanted):
+    if o.ok:
+        for c, v in b.sample(o.result)[1].items():
+            arrays[f"{s}|{e}|{c}"] = v
+np.savez(out, **arrays)
+"""
+
+
+def _run_configuration(env_changes: dict, names: list, wanted: list, out: Path) -> str | None:
+    """Run every pair in a child with ``env_changes``; None when done, else why it was not measured."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+    env.update({name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
+    env.update(env_changes)
+    proc = subprocess.run([sys.executable, "-c", _CHILD, ",".join(names), ",".join(wanted), str(out)],
+                          capture_output=True, text=True, env=env, timeout=3600)
+    if proc.returncode == -4 or "Illegal instruction" in proc.stderr:
+        return "not on this CPU (SIGILL)"
+    if proc.returncode != 0:
+        raise RuntimeError(f"noise run under {env_changes} failed: {proc.stderr.strip()[-500:]}")
+    return None
+
+
+def measure_noise(scenarios=None, engine_names=None, folder: Path | None = None,
+                  configurations: dict | None = None, log=None) -> dict:
+    """The machine-to-machine noise floor per engine and channel: the largest ``max|a - b| / range(a)`` over
+    scenarios between the default configuration and each of :data:`MACHINE_CONFIGURATIONS` (another OpenBLAS
+    kernel, two BLAS threads, numpy without AVX2), each run in a child process. Writes noise.json with the
+    configurations measured and those this CPU could not run."""
+    import tempfile
+
     names = list(scenarios or scenario_mod.shipped_scenarios())
     wanted = list(engine_names or [n for n, (ok, _) in engines.available().items() if ok])
-    here = {(s, e): o.result for s, e, o in runs(names, wanted) if o.ok}
-    again = {(s, e): o.result for s, e, o in runs(names, wanted) if o.ok}
-    threads = "2" if os.environ.get("OPENBLAS_NUM_THREADS", "1") == "1" else "1"
-    env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads, MKL_NUM_THREADS=threads)
-    code = ("import json,sys,numpy as np; from crossval import baseline as b; "
-            "out={f'{s}|{e}': {c: b.sample(o.result)[1][c].tolist() for c in o.result.channels} "
-            f"for s,e,o in b.runs({names!r}, {wanted!r}) if o.ok}}; print(json.dumps(out))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=3600)
-    if proc.returncode != 0:
-        raise RuntimeError(f"noise run with {threads} BLAS threads failed: {proc.stderr.strip()[-500:]}")
-    other = json.loads(proc.stdout)
+    configurations = configurations or MACHINE_CONFIGURATIONS
+    measured, skipped, samples = [], {}, {}
+    with tempfile.TemporaryDirectory() as work:
+        for label, env_changes in configurations.items():
+            if log:
+                log(f"noise: {label}")
+            out = Path(work) / f"{len(samples) + len(skipped)}.npz"
+            why = _run_configuration(env_changes, names, wanted, out)
+            if why:
+                skipped[label] = why
+                continue
+            with np.load(out) as data:
+                samples[label] = {k: data[k] for k in data.files}
+            measured.append(label)
+    reference = samples[measured[0]]
     noise: dict[str, dict[str, float]] = {}
-    for (s, e), result in here.items():
-        _, mine = sample(result)
-        _, rerun = sample(again[(s, e)])
-        theirs = other.get(f"{s}|{e}", {})
-        for channel, values in mine.items():
-            span = float(np.ptp(values)) or 1.0
-            diffs = [np.max(np.abs(values - rerun[channel]))]
-            if channel in theirs:
-                diffs.append(np.max(np.abs(values - np.asarray(theirs[channel]))))
-            rel = float(max(diffs) / span)
-            noise.setdefault(e, {})[channel] = max(noise.get(e, {}).get(channel, 0.0), rel)
-    atomic_write_text(noise_path(folder), json.dumps(noise, indent=1, sort_keys=True) + "\n")
-    return noise
+    for label in measured[1:]:
+        for key, values in reference.items():
+            _, engine, channel = key.split("|")
+            other = samples[label].get(key)
+            if other is None:
+                raise RuntimeError(f"noise: {key} ran under {measured[0]} but not under {label}")
+            span = float(np.ptp(values)) or float(np.max(np.abs(values))) or 1.0
+            rel = float(np.max(np.abs(values - other)) / span)
+            noise.setdefault(engine, {})[channel] = max(noise.get(engine, {}).get(channel, 0.0), rel)
+    for engine in {key.split("|")[1] for key in reference}:
+        noise.setdefault(engine, {})
+    path = noise_path(folder)
+    if engine_names and path.is_file():  # a subset of engines re-measured: the others keep their figures
+        noise = {**json.loads(path.read_text())["noise"], **noise}
+    document = {"measured_under": measured, "not_measured": skipped, "noise": noise}
+    atomic_write_text(noise_path(folder), json.dumps(document, indent=1, sort_keys=True) + "\n")
+    return document

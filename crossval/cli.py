@@ -323,8 +323,10 @@ def cmd_baseline(args) -> int:
     for name in wanted or []:
         engines.get(name)
     if args.action == "noise":
-        noise = baseline.measure_noise(names, wanted)
-        for engine, channels in noise.items():
+        document = baseline.measure_noise(names, wanted, log=log)
+        for label, why in document["not_measured"].items():
+            print(f"{label}: not measured, {why}")
+        for engine, channels in document["noise"].items():
             print(f"{engine:14s} " + "  ".join(f"{c} {v:.2e}" for c, v in channels.items()))
         print(f"wrote {baseline.noise_path()}")
         return 0

@@ -1,7 +1,9 @@
 """Stored regression baselines: every shipped scenario on every available engine at its defaults matches its
-stored histories (OpenFAST's rule, tolerances from the measured noise floor, crossval/baseline.py); the check
-fails, naming the channel, on a 0.3 % change of a stored channel or on a changed engine default."""
+stored histories (OpenFAST's rule, tolerances from the noise floor measured across BLAS kernels, thread counts
+and numpy's SIMD dispatch, crossval/baseline.py); the check fails, naming the channel, on a 0.01 % change of a
+stored channel or on a changed engine default."""
 
+import json
 import shutil
 
 import numpy as np
@@ -49,12 +51,23 @@ def test_a_changed_stored_channel_fails_naming_it(stored):
     path = stored / "fem" / "hao_chen_2015.npz"
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
-    arrays["tip_rel_acc"] = arrays["tip_rel_acc"] * 1.003  # 0.3 %
+    arrays["tip_rel_acc"] = arrays["tip_rel_acc"] * (1 + baseline.SHARPNESS)  # 0.01 %
     np.savez_compressed(path, **arrays)
     drift = baseline.check(result, stored)
     assert not drift.passed and not drift.channels["tip_rel_acc"].passed
     assert [c for c, d in drift.channels.items() if not d.passed] == ["tip_rel_acc"]
     assert "DRIFT hao_chen_2015 fem tip_rel_acc" in drift.lines()[0]
+
+
+@pytest.mark.parametrize("engine_name", engines.names())
+def test_every_tolerance_is_sharp_enough_to_catch_a_hundredth_of_a_percent(engine_name):
+    """(2 abs_frac + rtol) < SHARPNESS: a channel scaled by 1 + SHARPNESS leaves the band at its largest value
+    (there |new - old| = SHARPNESS |peak| and the band is abs_frac range + rtol |peak| <= (2 abs_frac + rtol)
+    |peak|); and the noise floor was measured under more than one configuration."""
+    document = json.loads(baseline.noise_path().read_text())
+    assert len(document["measured_under"]) >= 4, document["measured_under"]
+    for channel, tol in baseline.tolerances(engine_name).items():
+        assert 2 * tol.abs_frac + tol.rtol < baseline.SHARPNESS, (engine_name, channel, tol)
 
 
 def test_a_changed_engine_default_fails_and_says_which_setting(stored):
