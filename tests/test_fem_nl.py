@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
 
 from crossval import scenario
@@ -55,6 +57,45 @@ def elastica(alpha: float, length: float, bending_stiffness: float) -> dict:
     y = scale * (first - 2 * (ellipe(m) - ellipeinc(phi0, m)))
     x = math.sqrt(2 * bending_stiffness * math.sin(alpha) / load)
     return {"load": load, "tip_x": x - length, "tip_y": y, "tip_rotation": alpha}
+
+
+def extensible_elastica(load: float, axial_stiffness: float, length: float = 1.0,
+                        bending_stiffness: float = 1.0) -> dict:
+    """The extensible rod fem-nl discretises, clamped, under a vertical dead tip load P: by shooting.
+
+    Energy per reference length ``W = EA (lam - 1)^2 / 2 + EI kappa^2 / 2`` with ``r' = lam (cos theta,
+    sin theta)`` (' = d/ds, s the reference arc length) and the curvature of the deformed line ``kappa =
+    (r' x r'') / |r'|^3 = theta' / lam``.  With ``m = dW/dtheta' = EI theta' / lam^2``, the stationarity of
+    ``int W ds - P y(L)`` gives
+
+    * theta: ``m' = -P lam cos theta``, with ``theta(0) = 0`` and ``m(L) = 0`` (so ``m(0) = P x_L``);
+    * lam, algebraic (W has no lam'): ``EA (lam - 1) - m^2 lam / EI = P sin theta``, i.e.
+      ``lam = (EA + P sin theta) / (EA - m^2 / EI)``: no boundary condition, and at the root
+      ``lam(0) = EA / (EA - m(0)^2 / EI) > 1``, which a clamp holding ``|r'(0)| = 1`` contradicts.
+
+    ``theta, m, x, y`` are integrated from the root (DOP853, rtol 1e-12) and brentq finds ``m(0)`` with
+    ``m(L) = 0``.  Returns fem-nl's quantities (``tip_x = x_L - L``, ``tip_y``, ``tip_rotation``,
+    ``root_moment = -m(0)``, fem's sign) and the root stretch ``root_stretch = lam(0)``.
+    """
+    ei, ea, p = bending_stiffness, axial_stiffness, load
+
+    def rhs(s, z):
+        theta, m = z[0], z[1]
+        stretch = (ea + p * math.sin(theta)) / (ea - m * m / ei)
+        return [m * stretch**2 / ei, -p * stretch * math.cos(theta), stretch * math.cos(theta),
+                stretch * math.sin(theta)]
+
+    def tip(m0):
+        return solve_ivp(rhs, (0.0, length), [0.0, m0, 0.0, 0.0], method="DOP853", rtol=1e-12,
+                         atol=1e-14).y[:, -1]
+
+    # m(L) < 0 for a small root moment (the beam barely bends), > 0 for P L (x_L < L); lam stays finite below
+    # sqrt(EI EA)
+    m0 = brentq(lambda m: tip(m)[1], 1e-9 * p * length, min(p * length, 0.99 * math.sqrt(ei * ea)),
+                xtol=1e-15, rtol=1e-15)
+    theta, _, x, y = tip(m0)
+    return {"tip_x": x - length, "tip_y": y, "tip_rotation": theta, "root_moment": -m0,
+            "root_stretch": ea / (ea - m0 * m0 / ei)}
 
 
 def test_elastica_closed_form_reduces_to_linear_theory_at_small_load():
@@ -145,6 +186,17 @@ def test_static_large_deflection_matches_the_elastica(degrees):
     # rotational invariance of the strain energy makes the clamp reaction the exact moment of the dead load;
     # tolerance: round-off of the stiff axial forces (EA / P ~ 1e8 times 1e-16, measured <= 1e-11)
     assert got["root_moment"] == pytest.approx(-ref["load"] * (1.0 + got["tip_x"]), rel=1e-9)
+
+
+def test_shooting_reference_is_the_closed_form_elastica_when_inextensible():
+    """The shooting solution of the extensible rod against the elliptic-integral elastica, two independent
+    solutions: at EA L^2 / EI = 1e12 the stretch (P / EA ~ 4e-12) is below the tolerance, 1e-9 (measured
+    1.1e-11: the integrator's rtol 1e-12)."""
+    ref = elastica(math.radians(70), 1.0, 1.0)
+    got = extensible_elastica(ref["load"], 1e12)
+    for key in ("tip_x", "tip_y", "tip_rotation"):
+        assert got[key] == pytest.approx(ref[key], rel=1e-9), key
+    assert got["root_moment"] == pytest.approx(-ref["load"] * (1.0 + ref["tip_x"]), rel=1e-9)
 
 
 def test_static_mesh_convergence_is_fourth_order():
