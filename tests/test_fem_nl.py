@@ -121,7 +121,7 @@ def test_force_and_tangent_are_the_derivatives_of_the_energy():
     # the batched (time history) path gives the same forces as the single-state kernel
     buffer, _, free_force = rod.force_kernel()
     buffer[:] = u
-    np.testing.assert_array_equal(free_force(), force[4:])
+    np.testing.assert_array_equal(free_force(), force[rod.free])
     np.testing.assert_allclose(rod.force(np.stack([u, 2 * u]))[1], rod.force(2 * u), rtol=0,
                                atol=1e-12 * np.max(np.abs(force)))
 
@@ -139,7 +139,7 @@ def test_kelvin_voigt_damping_acts_on_the_material_strain_rates():
     damping = rod.force(u, v, beta) - rod.force(u)
     step = 1e-7
     eps_t, kappa_t = ((a - b) / (2 * step) for a, b in zip(rod.strains(u + step * v), rod.strains(u - step * v)))
-    xa, wa = fem_nl._gauss(fem_nl.AXIAL_GAUSS_POINTS)
+    wa = rod.axial_weights  # per element: the tip element has its own rule
     xb, wb = fem_nl._gauss(fem_nl.BENDING_GAUSS_POINTS)
 
     def phi(x):
@@ -177,14 +177,15 @@ def test_undeformed_matrices_are_the_hermite_beam_of_fem():
 @pytest.mark.parametrize("degrees", [20, 45, 60, 70])
 def test_static_large_deflection_matches_the_elastica(degrees):
     """Tip-loaded cantilever, 16 elements, against the closed form. A slender beam (EA L^2 / EI = 1e8, so
-    P / EA < 6e-8: extensibility is far below the tolerance). Tolerance 1e-4 (the brief); measured <= 5.5e-6
-    (the error falls at 4th order in the mesh)."""
+    P / EA < 6e-8: extensibility is far below the tolerance). Tolerance 1e-4 (the brief); measured <= 5.8e-7, of
+    which ~1e-7 is the extensibility the closed form leaves out (the error falls at 4th order in the mesh:
+    test_static_mesh_convergence_is_fourth_order)."""
     ref = elastica(math.radians(degrees), 1.0, 1.0)
     got = fem_nl.static_tip_load(1.0, 1.0, 1e8, 16, ref["load"])
     for key in ("tip_x", "tip_y", "tip_rotation"):
         assert got[key] == pytest.approx(ref[key], rel=1e-4), key
     # rotational invariance of the strain energy makes the clamp reaction the exact moment of the dead load;
-    # tolerance: round-off of the stiff axial forces (EA / P ~ 1e8 times 1e-16, measured <= 1e-11)
+    # tolerance: round-off of the stiff axial forces (EA / P ~ 1e8 times 1e-16, measured <= 6e-14)
     assert got["root_moment"] == pytest.approx(-ref["load"] * (1.0 + got["tip_x"]), rel=1e-9)
 
 
@@ -199,19 +200,47 @@ def test_shooting_reference_is_the_closed_form_elastica_when_inextensible():
     assert got["root_moment"] == pytest.approx(-ref["load"] * (1.0 + ref["tip_x"]), rel=1e-9)
 
 
-def test_static_mesh_convergence_is_fourth_order():
-    """Cubic Hermite position field: the elastica error falls like h^4 (measured 3.9-4.1 at 70 degrees from
-    4 to 16 elements)."""
-    ref = elastica(math.radians(70), 1.0, 1.0)
-    errors = [abs(fem_nl.static_tip_load(1.0, 1.0, 1e8, n, ref["load"])["tip_y"] / ref["tip_y"] - 1)
-              for n in (4, 8, 16)]
-    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert np.all((3.5 < orders) & (orders < 4.5)), (errors, orders)
+@pytest.mark.parametrize("axial, load, band", [(100.0, 5.0, 0.15), (1e8, 5.08, 0.3)],
+                         ids=["EA-L2-EI-100", "slender"])
+def test_static_mesh_convergence_is_fourth_order(axial, load, band):
+    """Cubic Hermite position field, the clamp holding the root's direction but not its stretch: the static
+    error against the same extensible rod solved by shooting falls like h^4. Observed order: the slope of
+    log error against log h over 8, 16, 32, 64 elements (np.polyfit), per quantity.
+
+    EA L^2 / EI = 100 and P L^2 / EI = 5 (tip rotation 73 degrees, root stretch lam(0) = 1.098): measured
+    3.96 / 3.95 / 3.98 / 3.96 on tip_x / tip_y / tip_rotation / root_moment, errors 6.5e-6 ... 1.5e-6 at 16
+    elements; with the root slope held at (1, 0) instead they were first order (tip_x 2.8e-3 / 1.4e-3 /
+    6.8e-4 at 16 / 32 / 64 elements, orders 1.09 / 1.03 / 1.01): the held |r'(0)| = 1 contradicts lam(0).
+    Band 4 +- 0.15 (the measured spread plus margin). Slender (EA L^2 / EI = 1e8, 70 degrees): measured 4.23 /
+    3.77 / 3.86 / 4.23 (two error terms of different signs), band 4 +- 0.3. The root stretch is a free
+    coordinate now, converging to lam(0) at second order (nodal slopes are not where the 2-point axial rule
+    samples the strain): measured 3.3e-5 off at 64 elements (EA L^2 / EI = 100), held to 1e-4. The root moment
+    (the clamp reaction times x'(0)) is the section's moment there, ``m(0) = EI kappa(0) / lam(0)`` from the
+    first element's curvature, to that curvature's discretisation error (measured 6.1e-4 / 3.2e-5 / 8.7e-6 at 16
+    / 32 / 64 elements), held to 3e-5 at 64."""
+    ref = extensible_elastica(load, axial)
+    meshes = np.array([8, 16, 32, 64])
+    keys = ("tip_x", "tip_y", "tip_rotation", "root_moment")
+    runs = [fem_nl.static_tip_load(1.0, 1.0, axial, n, load) for n in meshes]
+    errors = np.array([[abs(run[key] / ref[key] - 1) for key in keys] for run in runs])
+    orders = np.array([np.polyfit(np.log(1.0 / meshes), np.log(errors[:, j]), 1)[0] for j in range(len(keys))])
+    assert np.all(np.abs(orders - 4.0) < band), dict(zip(keys, orders))
+    if axial == 100.0:
+        finest = runs[-1]
+        assert abs(finest["root_stretch"] - ref["root_stretch"]) < 1e-4
+        assert ref["root_stretch"] > 1.09  # the stretch the old clamp forbade
+        _, d1, d2 = fem_nl._hermite(np.array([0.0]), 1.0 / meshes[-1])
+        nodes = finest["u"][:8].reshape(4, 2)  # first element: r_0, r'_0, r_1, r'_1 (displacements)
+        slope, second = d1[0] @ nodes + [1.0, 0.0], d2[0] @ nodes
+        stretch = math.hypot(*slope)
+        kappa = (slope[0] * second[1] - slope[1] * second[0]) / stretch**3
+        assert -kappa / stretch == pytest.approx(finest["root_moment"], rel=3e-5)  # fem's sign: -m(0)
 
 
 def test_reduced_axial_integration_avoids_membrane_locking():
-    """Why the axial energy uses 2 Gauss points: with 3 (exact at small strain) the slender elastica locks,
-    over 100x the error at 16 elements (measured 6.8e-4 vs 5.4e-6 on tip_x at 70 degrees)."""
+    """Why the axial energy uses 2 Gauss points (3 in the tip element only): with 3 everywhere (exact at small
+    strain) the slender elastica locks, over 1000x the error at 16 elements (measured 6.8e-4 vs 2.0e-7 on tip_x
+    at 70 degrees)."""
     ref = elastica(math.radians(70), 1.0, 1.0)
     reduced = fem_nl.static_tip_load(1.0, 1.0, 1e8, 16, ref["load"])
     exact = fem_nl.static_tip_load(1.0, 1.0, 1e8, 16, ref["load"], axial_points=3)
@@ -258,7 +287,7 @@ def test_viscous_cushion_pushes_c_v0_at_contact():
 
 def test_baseline_geometric_effect_is_below_1e_4(baseline):
     """The baseline bends the tip by 0.4 % of L: the geometric effect on the peaks is O((w/L)^2) ~ 1e-5.
-    Measured (16 elements, fem's step for both): tip_rel_disp -1.7e-5, tip_rel_acc -5.6e-5, root_stress
+    Measured (16 elements, fem's step for both): tip_rel_disp -1.7e-5, tip_rel_acc -5.7e-5, root_stress
     -9.8e-6 relative to fem, so fem-nl agrees with fem within 1e-4 there and sits below it."""
     dt = _fem_step(baseline)
     rel = _peaks(fem_nl.solve_fem_nl(baseline, 16, dt)) / _peaks(solve_fem(baseline, 16, dt)) - 1
@@ -278,12 +307,14 @@ def test_observed_order_in_time_is_two():
 
 def test_observed_order_in_mesh_is_four():
     """Heavy tip (0.5 kg, tip deflection 11 % of L): peaks at 2, 4, 8 elements, fixed step. Formal order 4
-    (cubic Hermite position, moment from the clamp reaction); measured 4.03, 4.07, 4.29."""
+    (cubic Hermite position, moment from the clamp reaction); measured 3.71, 3.53, 3.86. Below 4 on these coarse
+    meshes as the static rod of the same EA L^2 / EI = 4.4e3 is (3.1, 3.5, 3.8, 3.95 from 4 to 64 elements,
+    test_static_mesh_convergence_is_fourth_order's reference), hence the band 3.4-4.7."""
     scn = scenario.load("hao_chen_2015", HEAVY_TIP)
     dt = _fem_step(scn)
     peaks = [_peaks(fem_nl.solve_fem_nl(scn, n, dt)) for n in (2, 4, 8)]
     orders = np.log2((peaks[0] - peaks[1]) / (peaks[1] - peaks[2]))
-    assert np.all((3.6 < orders) & (orders < 4.7)), orders
+    assert np.all((3.4 < orders) & (orders < 4.7)), orders
 
 
 @pytest.mark.parametrize("overrides", [{}, HEAVY_TIP], ids=["baseline", "heavy-tip"])

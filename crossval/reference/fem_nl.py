@@ -10,11 +10,11 @@ position field, as Exudyn's ANCFCable2D; own code): per node the position ``(x, 
 derivatives (tests: finite differences), vectorised over elements and Gauss points (the time loop's force is
 complex arithmetic on x + i y: one matrix product in, one out).  Quadrature per element: 4 Gauss points for
 bending (exact for its degree-6 small-rotation integrand; 5 change the 70-degree elastica by 1e-10) and 2 for
-the axial term.  Deviation, measured: 2 points is *reduced* integration of the axial energy, the classical cure
-of this element's membrane locking.  On the slender elastica (EA L^2 / EI = 1e8, 70 degrees, 16 elements) 3
-points (exact at small strain) lock, tip_x error 6.8e-4 (1.1e-4 at 32 elements); 2 points give 5.4e-6 and
-converge at 4th order.  The undeformed tangent's transverse block and the mass are fem's Hermite matrices
-either way (x and y decouple there).
+the axial term, 3 in the tip element (see Clamp).  Deviation, measured: 2 points is *reduced* integration of
+the axial energy, the classical cure of this element's membrane locking.  On the slender elastica (EA L^2 / EI
+= 1e8, 70 degrees, 16 elements) 3 points everywhere (exact at small strain) lock, tip_x error 6.8e-4 (1.1e-4 at
+32 elements); the rule used gives 2.0e-7 and converges at 4th order.  The undeformed tangent's transverse block
+and the mass are fem's Hermite matrices either way (x and y decouple there).
 
 Coordinates.  Relative to the main body: the nodal coordinates ``u`` are measured in a frame translating with the
 body (it only translates vertically; y downward positive, as y1) from the straight state ``(x_i, 0, 1, 0)``;
@@ -22,11 +22,23 @@ unknowns ``q = [y1, u_free]``.  The kinetic energy ``1/2 m1 y1_t^2 + 1/2 (u_t + 
 (E = 1 on every node's y) gives the constant mass ``[[m1 + E^T M E, (M E)^T], [M E, M]]`` (two-way); one-way
 keeps ``m1`` alone in row 0 (M^-1 K0 stays block diagonal, its real spectrum found by ``eig``; y1 is then the
 lone Duffing oscillator, equal to fem's).  ``M`` is the consistent ``rho A int S^T S ds``, the tip mass on the
-last node's x and y.  Clamp: node 0 is held entirely, position (0, 0) and slope (1, 0).  Holding ``x'(0) = 1``
-rather than leaving it free is required by the 2-point axial rule: with ``x'(0)`` free, a uniform slope
-stretch ``x'_i = c`` at fixed nodal positions has no axial energy at any Gauss point (measured: lowest
-eigenvalue of the undeformed tangent -5e-8 against 0.12 with x'(0) held); physically it holds the axial strain
-at the root point, a point constraint on the axial field only.
+last node's x and y.
+
+Clamp: the root's position (0, 0) and its slope's direction (``y'(0) = 0``, the body's axis) are held; the
+slope's length ``x'(0)``, the root's stretch, is a coordinate (``q = [y1, x'(0), node 1 ..]``).  The rod's
+stretch is algebraic (the energy has no ``lam'``): ``lam = (EA + N) / (EA - m^2 / EI)`` with N the axial force
+and ``m = EI kappa / lam`` (tests/test_fem_nl.py, ``extensible_elastica``), so at the root, where the moment is
+largest, ``lam(0) > 1``.  Holding the slope at (1, 0), as this solver did, contradicted it and made the static
+error first order in the mesh (EA L^2 / EI = 100, P L^2 / EI = 5, against shooting: tip_x 2.8e-3 / 1.4e-3 /
+6.8e-4 at 16 / 32 / 64 elements); now it is fourth order (6.5e-6 at 16, observed 3.95-3.98 over 8-64; 2.2e-6
+at 16 against 1.4e-5 held at EA L^2 / EI = 1e4, the shipped beams' range).  A free ``x'(0)`` with 2 axial
+points in every element leaves one zero-energy mode: every nodal slope stretched alike at fixed nodal
+positions (its strain is each element's bubble ``1 - 6 xi + 6 xi^2``, zero at both Gauss points), held only
+by the bending's ``|r'|^-3`` (~ EI kappa^2, nothing at the straight state).  Measured: in the aluminium drop it
+wandered to nodal stretches of 1e-2, moved the peaks by up to 5e-4 and broke their convergence in time.  So
+the tip element integrates its axial energy exactly (3 points): 2n + 1 axial samples for the 2n + 1 axial
+coordinates, no zero mode (the axial spectrum is the held clamp's to 2 %), and next to no locking there, where
+the moment vanishes at the free end.
 
 Integrator.  As fem's "modal" one: ``f_int(u) = K0 u + g(u)``, K0 the undeformed tangent; the modes of
 ``(M, K0)`` are stepped exactly with the load ``p = -F e0 - g(u) (+ g M e0)`` linear over the step (first-order
@@ -40,9 +52,10 @@ that shrinks with the mesh, 8e-3 rad at 32 elements.)  So the modes the step can
 while their response to the cushion force and gravity stays exact (``zeta``).  Then the spectral radius is 1
 (to 1e-7) at 8, 16 and 32 elements, steps h/2 to 4h, in both cases; the error is O((omega_load h / pi)^2).
 At small amplitude g -> 0 and the step is fem's (peaks equal to 2e-8).  Formal order 2 in time (measured
-2.02 / 2.18 / 2.07 on the aluminium peaks), 4 in the mesh (4.03 / 4.07 / 4.29, 0.5 kg tip).  Accelerations
-are the step map's (``pi - omega^2 eta`` for resolved modes, ``pi_c - omega^2 zeta`` for the others): tip_rel_acc
-is computed directly, not as a difference of absolute accelerations.
+2.02 / 2.13 / 2.03 on the aluminium peaks), 4 in the mesh (3.71 / 3.53 / 3.86 from 2 to 8 elements, 0.5 kg
+tip: pre-asymptotic as the static rod of its EA L^2 / EI = 4.4e3 is, 3.1 / 3.5 / 3.8 / 3.95 from 4 to 64).
+Accelerations are the step map's (``pi - omega^2 eta`` for resolved modes, ``pi_c - omega^2 zeta`` for the
+others): tip_rel_acc is computed directly, not as a difference of absolute accelerations.
 
 Newton (unknown q_{k+1}): modified Newton on ``q - q_pred - C p(q) = 0``, Jacobian
 ``I + C (k_cushion e0 e0^T + K_T(u) - K0)`` inverted once and refreshed when an iteration contracts by less
@@ -58,8 +71,9 @@ the evaluations (as the budget does on the 0.8 s physical drop: 2 evaluations pe
 Root stress.  The reaction of the clamped ``y'(0)``: ``lambda = (M a_abs + f - g M E)`` at that row (f: internal
 and damping forces; a_abs = relative accelerations + y1_tt E), the generalised force conjugate to the held
 slope.  A rotation ``delta theta = (x' delta y' - y' delta x') / |r'|^2 = delta y' / x'`` at ``y' = 0``, so the
-moment is exactly ``M = lambda x'(0)`` (= lambda, x'(0) = 1 being held); rotational invariance of U makes the
-static reaction the exact moment of the dead load, ``-P x_tip`` (checked to 1e-11).  ``sigma = M c / I``
+moment is exactly ``M = lambda x'(0)`` with the free root stretch ``x'(0)`` (its own reaction is zero);
+rotational invariance of U makes the static reaction the exact moment of the dead load, ``-P x_tip`` (checked
+to 1e-13).  ``sigma = M c / I``
 (c the outer-fibre distance), fem's sign (``-E c y2_xx(0)`` at small amplitude; fem's reaction to 4e-9).
 
 Scenario features.  Sections: A, I and the fibre distance follow the scenario's section.  Measured cushion
@@ -130,6 +144,9 @@ from . import modes as modal
 
 #: Gauss points per element for the axial energy: 2 (reduced) cures membrane locking (see the docstring)
 AXIAL_GAUSS_POINTS = 2
+#: ... except the tip element, integrated exactly (3 points): it fixes the stretch of the nodal slopes, which the
+#: reduced rule leaves free once the clamp leaves the root's stretch free (see the docstring)
+TIP_AXIAL_GAUSS_POINTS = 3
 #: Gauss points per element for the bending energy: exact for the degree-6 small-rotation integrand
 BENDING_GAUSS_POINTS = 4
 #: modes with omega h above this are unresolved (fewer than two steps per period): they follow the geometric
@@ -151,7 +168,10 @@ STEPS_PER_MAIN_PERIOD = 10000
 STEPS_PER_PULSE = 400
 
 _NODE_DOFS = 4  #: per node (x, y, x', y'), node-major
-_CLAMPED = 4  #: node 0 is held entirely: position (0, 0) and slope (1, 0)
+#: the clamp holds the root's position (0, 0) and its slope's direction, y'(0) = 0; the slope's length x'(0), the
+#: root's axial stretch, is free
+_HELD = (0, 1, 3)
+_ROOT_STRETCH = 2  #: index of x'(0)
 _ROOT_SLOPE_Y = 3  #: index of y'(0): its reaction is the root moment
 
 
@@ -184,19 +204,30 @@ class Rod:
     """
 
     def __init__(self, length: float, bending_stiffness: float, axial_stiffness: float, n_elements: int,
-                 axial_points: int = AXIAL_GAUSS_POINTS, bending_points: int = BENDING_GAUSS_POINTS):
+                 axial_points: int = AXIAL_GAUSS_POINTS, bending_points: int = BENDING_GAUSS_POINTS,
+                 tip_axial_points: int = TIP_AXIAL_GAUSS_POINTS):
         self.n = int(n_elements)
         self.length = float(length)
         self.l = self.length / self.n
         self.ei, self.ea = float(bending_stiffness), float(axial_stiffness)
+        # axial points: the union of the interior elements' rule and the tip element's, each element weighting
+        # only its own (a zero weight elsewhere keeps one vectorised path)
         xa, wa = _gauss(axial_points)
+        weights = np.tile(wa, (self.n, 1))
+        if tip_axial_points != axial_points:
+            xt, wt = _gauss(tip_axial_points)
+            xa = np.r_[xa, xt]
+            weights = np.hstack([weights, np.zeros((self.n, xt.size))])
+            weights[-1] = np.r_[np.zeros(wa.size), wt]
         xb, wb = _gauss(bending_points)
         _, a1, _ = _hermite(xa, self.l)
         _, b1, b2 = _hermite(xb, self.l)
         self._a1, self._b1, self._b2 = a1, b1, b2
-        self._na, self._nb = axial_points, bending_points
+        self._na, self._nb = xa.size, bending_points
+        #: axial quadrature weights per element and point on [0, 1], (n, points); the axial points are ``axial_xi``
+        self.axial_weights, self.axial_xi = weights, xa
         # stiffness and element length (ds = l dxi) folded into the weights
-        self._wa = self.ea * self.l * wa
+        self._wa = self.ea * self.l * weights
         self._wb = self.ei * self.l * wb
         # one matrix from the element's 8 coordinates to every derivative needed: columns [x-parts | y-parts]
         # of r' at the axial points, r' at the bending points, r'' at the bending points
@@ -212,6 +243,11 @@ class Rod:
     def n_dofs(self) -> int:
         """Number of nodal coordinates, clamped ones included."""
         return _NODE_DOFS * (self.n + 1)
+
+    @property
+    def free(self) -> np.ndarray:
+        """Indices of the coordinates the clamp leaves free: x'(0) and every other node's four."""
+        return np.setdiff1d(np.arange(self.n_dofs), _HELD)
 
     def _element_view(self, u: np.ndarray) -> np.ndarray:
         """The 8 coordinates of every element, (..., n, 8), as an overlapping view (no copy)."""
@@ -242,7 +278,7 @@ class Rod:
         ax = 1 + ax
         r2 = ax * ax + ay * ay
         c = ax * by - ay * bx
-        return 0.5 * (np.einsum("...eg,g->...", eps * eps, self._wa)
+        return 0.5 * (np.einsum("...eg,eg->...", eps * eps, self._wa)
                       + np.einsum("...eg,g->...", c * c / (r2 * r2 * r2), self._wb))
 
     def force(self, u: np.ndarray, rate: np.ndarray | None = None, beta: float = 0.0) -> np.ndarray:
@@ -259,7 +295,8 @@ class Rod:
         if beta:
             rate_view = np.ascontiguousarray(self._complex_view(np.ascontiguousarray(rate, dtype=float)))
             rate_view = rate_view.reshape(-1, 4)
-        nodes = self._element_forces(view, rate_view, beta).reshape(u.shape[:-1] + (self.n, 4))  # complex
+        weights = np.tile(self._wa, (view.shape[0] // self.n, 1))  # the elements of every state, stacked
+        nodes = self._element_forces(view, rate_view, beta, weights).reshape(u.shape[:-1] + (self.n, 4))
         f = np.zeros(u.shape[:-1] + (self.n + 1, 2), dtype=complex)
         f[..., :-1, :] = nodes[..., :2]
         f[..., 1:, :] += nodes[..., 2:]
@@ -272,9 +309,12 @@ class Rod:
         return as_strided(c, shape=c.shape[:-1] + (self.n, 4), strides=c.strides[:-1] + (2 * item, item),
                           writeable=False)
 
-    def _element_forces(self, view: np.ndarray, rate_view: np.ndarray | None = None, beta: float = 0.0
-                        ) -> np.ndarray:
+    def _element_forces(self, view: np.ndarray, rate_view: np.ndarray | None = None, beta: float = 0.0,
+                        axial_weights: np.ndarray | None = None) -> np.ndarray:
         """Element forces on ``r_a, r'_a, r_b, r'_b`` (complex, (..., n, 4)) from the element view.
+
+        ``axial_weights`` (EA l w per element and axial point, broadcast against the view's elements) default to
+        every element's own.
 
         The hot path: planar vectors as complex numbers, so r' x r'' = Im(conj(r') r''), a.b = Re(conj(a) b),
         and the 90-degree turns in dc/dr' = -i r'', dc/dr'' = i r' are products by -i and i; one matrix
@@ -282,6 +322,7 @@ class Rod:
         """
         d = view @ self._deriv_t
         na, nb = self._na, self._nb
+        wa = self._wa if axial_weights is None else axial_weights
         da = d[..., :na]  # r' - (1, 0) at the axial points
         r1 = d[..., na:na + nb] + 1.0  # r' at the bending points
         r2 = d[..., na + nb:]  # r''
@@ -293,7 +334,7 @@ class Rod:
         c = (r1.conj() * r2).imag  # r' x r''
         s1 = r1.real * r1.real + r1.imag * r1.imag  # |r'|^2
         if not beta:
-            f_axial = (self._wa * s / ((rho + 1.0) * rho)) * ra  # dU/dr' = EA eps r' / |r'|
+            f_axial = (wa * s / ((rho + 1.0) * rho)) * ra  # dU/dr' = EA eps r' / |r'|
             k = self._wb * c / (s1 * s1 * s1)  # EI c / |r'|^6
             ik = 1j * k
             # dU/dr' = EI c (-i r'') / |r'|^6 - 3 EI c^2 r' / |r'|^8,  dU/dr'' = EI c (i r') / |r'|^6
@@ -303,7 +344,7 @@ class Rod:
         # axial: N = EA (eps + beta eps_t), eps_t = r'.r'_t / |r'|; force N r' / |r'|
         eps = s / (rho + 1.0)
         eps_t = (ra.conj() * dv[..., :na]).real / rho
-        f_axial = (self._wa * (eps + beta * eps_t) / rho) * ra
+        f_axial = (wa * (eps + beta * eps_t) / rho) * ra
         # bending: M = EI (kappa + beta kappa_t), kappa = c / |r'|^3; forces M dkappa/dr', M dkappa/dr''
         inv3 = 1.0 / (s1 * np.sqrt(s1))
         kr1 = -1j * r2 * inv3 - (3.0 * c * inv3 / s1) * r1  # dkappa/dr'
@@ -320,7 +361,7 @@ class Rod:
         if beta:
             first_rate = np.ascontiguousarray(
                 self._complex_view(np.ascontiguousarray(rate, dtype=float))[..., 0, :])
-        return self._element_forces(first, first_rate, beta)[..., 1]
+        return self._element_forces(first, first_rate, beta, self._wa[0])[..., 1]
 
     def force_kernel(self, beta: float = 0.0):
         """Buffers ``u`` (and ``u_t``) and a function returning the free part of the internal (+ damping)
@@ -329,13 +370,15 @@ class Rod:
         view, rate_view = self._complex_view(u), self._complex_view(rate)
         nodes = np.zeros((self.n + 1, 2), dtype=complex)
         flat = nodes.view(float).reshape(-1)
+        free = self.free
+        out = np.empty(free.size)
 
         def free_force() -> np.ndarray:
             fe = self._element_forces(view, rate_view, beta)
             nodes[:-1] = fe[:, :2]
             nodes[-1] = fe[-1, 2:]
             nodes[1:-1] += fe[:-1, 2:]
-            return flat[_CLAMPED:]
+            return np.take(flat, free, out=out)
 
         return u, rate, free_force
 
@@ -348,7 +391,8 @@ class Rod:
         # axial: d2/dr'2 of 1/2 EA (|r'| - 1)^2 = EA [(1 - 1/|r'|) I + r' r'^T / |r'|^3]
         a = self._a1 @ ue + unit
         rho = np.sqrt(np.sum(a * a, axis=-1))
-        haa = self._wa[:, None, None] * ((1 - 1 / rho)[..., None, None] * eye + out(a, a) / rho[..., None, None]**3)
+        haa = self._wa[..., None, None] * ((1 - 1 / rho)[..., None, None] * eye
+                                           + out(a, a) / rho[..., None, None]**3)
         ke = np.einsum("gi,gj,egab->eiajb", self._a1, self._a1, haa)
         # bending: 1/2 EI c^2 phi with c = r' x r'', phi = |r'|^-6
         a = self._b1 @ ue + unit
@@ -415,6 +459,7 @@ def static_tip_load(length: float, bending_stiffness: float, axial_stiffness: fl
     """
     rod = Rod(length, bending_stiffness, axial_stiffness, n_elements, axial_points=axial_points)
     u = np.zeros(rod.n_dofs)
+    free = rod.free
     tip_y = rod.n_dofs - 3
     total = 0
     level, target_step = 0.0, 1.0 / load_steps
@@ -425,11 +470,11 @@ def static_tip_load(length: float, bending_stiffness: float, axial_stiffness: fl
         for it in range(max_iterations):
             residual = rod.force(v)
             residual[tip_y] -= trial * load
-            correction = np.linalg.solve(rod.tangent(v)[_CLAMPED:, _CLAMPED:], -residual[_CLAMPED:])
-            v[_CLAMPED:] += correction
+            correction = np.zeros(rod.n_dofs)
+            correction[free] = np.linalg.solve(rod.tangent(v)[np.ix_(free, free)], -residual[free])
+            v += correction
             total += 1
-            if _scaled_max(np.r_[np.zeros(_CLAMPED), correction], length) <= rtol * max(
-                    _scaled_max(v, length), np.finfo(float).tiny):
+            if _scaled_max(correction, length) <= rtol * max(_scaled_max(v, length), np.finfo(float).tiny):
                 break
         else:
             step /= 2
@@ -441,7 +486,8 @@ def static_tip_load(length: float, bending_stiffness: float, axial_stiffness: fl
     tip = u[-4:]
     return {
         "tip_x": tip[0], "tip_y": tip[1], "tip_rotation": math.atan2(tip[3], 1.0 + tip[2]),
-        "root_moment": reaction * (1.0 + u[2]), "u": u, "iterations": total,
+        "root_moment": reaction * (1.0 + u[_ROOT_STRETCH]), "root_stretch": 1.0 + u[_ROOT_STRETCH], "u": u,
+        "iterations": total,
     }
 
 
@@ -465,13 +511,13 @@ def drop_model(scenario, n_elements: int) -> DropModel:
     translation = np.zeros(rod.n_dofs)
     translation[1::4] = 1.0  # E: a unit vertical translation moves every node's y, no slope change
     rigid = mass_full @ translation
-    free = slice(_CLAMPED, None)
-    n = rod.n_dofs - _CLAMPED
+    free = rod.free
+    n = free.size
     mass = np.zeros((n + 1, n + 1))
     stiffness = np.zeros((n + 1, n + 1))
-    mass[1:, 1:] = mass_full[free, free]
+    mass[1:, 1:] = mass_full[np.ix_(free, free)]
     mass[1:, 0] = rigid[free]
-    stiffness[1:, 1:] = k_full[free, free]
+    stiffness[1:, 1:] = k_full[np.ix_(free, free)]
     if not scenario.one_way:
         mass[0, 0] = scenario.main_body.mass + translation @ rigid
         mass[0, 1:] = rigid[free]
@@ -616,7 +662,8 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
     softening = 1.0 + viscous * carried_gain[0, 0]  # F = (E + c v*) / (1 + c dv/dF): the damper is implicit
     u_full, rate_full, free_force = rod.force_kernel(beta)
     # Newton's scale: nodal positions over the beam length, slopes as they are, y1 over the beam length
-    weights = np.where(np.arange(m - 1) % 4 < 2, 1.0 / scenario.beam.length, 1.0)
+    free = rod.free
+    weights = np.where(free % _NODE_DOFS < 2, 1.0 / scenario.beam.length, 1.0)
     weights = np.concatenate([[1.0 / scenario.beam.length], weights])
     tiny = np.finfo(float).tiny
     # a prescribed pulse: the one-way main body driven by the known force m1 y1_tt(t_k) in place of the cushion
@@ -626,7 +673,7 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
 
     def load(q: np.ndarray) -> np.ndarray:  # the paper's law, no damping: the hot path
         y1 = float(q[0])
-        u_full[_CLAMPED:] = q[1:]
+        u_full[free] = q[1:]
         p = np.empty(m)
         if drive is not None:
             p[0] = drive[k]
@@ -636,14 +683,14 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
         return p
 
     def load_general(q: np.ndarray, v_pred: np.ndarray, p_last: np.ndarray, p_old: np.ndarray) -> np.ndarray:
-        u_full[_CLAMPED:] = q[1:]
+        u_full[free] = q[1:]
         p = np.empty(m)
         if beta:
             # the beam's damping sees the carried rates of the new step, from the last iterate's load (the
             # iteration converges them with q); not the rates of the unresolved modes' quasi-static offsets,
             # which follow the remainder without inertia and, fed back at 1 / (omega^2 h), would stall Newton
             v = v_pred + carried_gain @ p_last
-            rate_full[_CLAMPED:] = v[1:]
+            rate_full[free] = v[1:]
             np.subtract(k0_free @ q[1:] + damping_free @ v[1:], free_force(), out=p[1:])
         else:
             np.subtract(k0_free @ q[1:], free_force(), out=p[1:])
@@ -668,10 +715,10 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
     def jacobian_inverse(q: np.ndarray) -> np.ndarray:
         # d(q - q_pred - gain p(q))/dq = I + gain (k_cushion e0 e0^T + K_T(u) - K0); the damping terms are left
         # out (modified Newton: they only change the contraction rate)
-        u_full[_CLAMPED:] = q[1:]
+        u_full[free] = q[1:]
         jac = np.eye(m)
         jac[:, 0] += gain[:, 0] * cushion_stiffness(float(q[0]))
-        jac[:, 1:] += gain[:, 1:] @ (rod.tangent(u_full)[_CLAMPED:, _CLAMPED:] - k0_free)
+        jac[:, 1:] += gain[:, 1:] @ (rod.tangent(u_full)[np.ix_(free, free)] - k0_free)
         return np.linalg.inv(jac)
 
     # history of the step map's state [zeta, zeta_dot, p] and of the coordinates
@@ -759,18 +806,19 @@ def _channels(scenario, model: DropModel, q_hist: np.ndarray, v_hist: np.ndarray
               gravity: float, beta: float) -> dict[str, np.ndarray]:
     """The five channels from the coordinates, rates and accelerations; root moment from the clamp reaction."""
     rod = model.rod
+    free = rod.free
     u = np.zeros((q_hist.shape[0], rod.n_dofs))
-    u[:, _CLAMPED:] = q_hist[:, 1:]
+    u[:, free] = q_hist[:, 1:]
     rate = np.zeros_like(u)
-    rate[:, _CLAMPED:] = v_hist[:, 1:]
+    rate[:, free] = v_hist[:, 1:]
     y1 = q_hist[:, 0]
     # clamp reaction conjugate to y'(0): M a_abs + f_int (+ damping, part of the section's moment) - g M E at
     # that row; a_abs = a_rel + y1_tt E
-    row = model.mass_full[_ROOT_SLOPE_Y, _CLAMPED:]
+    row = model.mass_full[_ROOT_SLOPE_Y, free]
     reaction = (acc[:, 1:] @ row + model.rigid[_ROOT_SLOPE_Y] * (acc[:, 0] - gravity)
                 + rod.root_slope_force(u, rate, beta).imag)
-    root_moment = reaction * (1.0 + u[:, 2])  # M = lambda x'(0); x'(0) = 1 is held by the clamp
-    tip_y = rod.n_dofs - 3 - _CLAMPED + 1  # index of the tip's y in q
+    root_moment = reaction * (1.0 + u[:, _ROOT_STRETCH])  # M = lambda x'(0): the held y'(0) turns by dy' / x'(0)
+    tip_y = 1 + int(np.searchsorted(free, rod.n_dofs - 3))  # index of the tip's y in q
     beam = scenario.beam
     return {
         "main_disp": y1, "main_acc": acc[:, 0],
@@ -791,7 +839,7 @@ def mechanical_energy(scenario, n_elements: int, result: dict) -> np.ndarray:
     q, v = result["q"], result["v"]
     kinetic = 0.5 * np.einsum("ti,ij,tj->t", v, model.mass, v)
     u = np.zeros((q.shape[0], model.rod.n_dofs))
-    u[:, _CLAMPED:] = q[:, 1:]
+    u[:, model.rod.free] = q[:, 1:]
     return kinetic + model.rod.energy(u) + _cushion_energy(scenario.cushion, q[:, 0])
 
 
