@@ -167,8 +167,11 @@ def cushion_solver(cushion) -> Callable[[float, float, float], tuple[float, floa
     runs once per time step.
     """
     k0, e, unilateral = float(cushion.k0), float(cushion.e), cushion.contact == "unilateral"
+    inf = math.inf
 
     def solve(c: float, b: float, guess: float) -> tuple[float, float]:
+        if not -inf < c < inf:
+            raise EngineFailure(f"fem: the predicted main-body displacement is {c!r} (the run diverged)")
         if unilateral:
             if c <= 0.0:
                 return c, 0.0  # out of contact: no cushion force at the root
