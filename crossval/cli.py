@@ -23,7 +23,7 @@ from . import engines, scenario as scenario_mod  # noqa: E402
 from .errors import CrossvalError  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
-from .result import COMPARED, settings_text  # noqa: E402
+from .result import CHANNELS, COMPARED, settings_text  # noqa: E402
 from .runtime import log  # noqa: E402
 
 
@@ -62,6 +62,18 @@ def _engine_settings(args, engine_names: list[str]) -> dict[str, dict]:
         engines.get(engine)  # an unknown engine is a usage error
         out.setdefault(engine, {})[setting] = value
     return out
+
+
+REQUIRE_HELP = ("accuracy requirement on the compared peaks, the same for every engine: 1%% (all three channels) or "
+                "root_stress=0.5%% (one); repeatable; replaces the scenario's [acceptance] on those channels "
+                "(default 1%%)")
+
+
+def _require(args) -> dict:
+    """``--require`` -> {channel: rel} (``compare.parse_require``; a bad value is one line and exit 2)."""
+    from .compare import parse_require
+
+    return parse_require(args.require)
 
 
 def cmd_list(args) -> int:
@@ -160,7 +172,7 @@ def cmd_all(args) -> int:
         check_writable(args.reports, "--reports", kind="folder")
     return run_all(reports_dir=args.reports, scenarios=args.scenario or None, engine_names=args.engines,
                    strict=args.strict, quick=args.quick, workers=args.workers, cfc=check_cfc(args.cfc),
-                   check=args.check)
+                   check=args.check, require=_require(args))
 
 
 def cmd_bench(args) -> int:
@@ -209,8 +221,9 @@ def cmd_compare(args) -> int:
     from .pipeline import compare_cli
 
     names = [n for n in args.engines.split(",") if n]
+    require = _require(args)
     return compare_cli(_load(args), names, _engine_settings(args, names), as_json=args.json,
-                       cfc=check_cfc(args.cfc))
+                       cfc=check_cfc(args.cfc), require=require)
 
 
 def cmd_srs(args) -> int:
@@ -376,9 +389,11 @@ def _converge_envelope(args) -> int:
 
 
 def cmd_converge(args) -> int:
+    from .compare import with_requirement
     from .studies.convergence import convergence_study
 
-    scn = _load(args)
+    require = _require(args)
+    scn = with_requirement(_load(args), require)
     if args.reports:
         check_writable(args.reports, "--reports", kind="folder")
     engine = engines.get(args.engine)
@@ -395,8 +410,10 @@ def cmd_converge(args) -> int:
           f"{settings_text(study.reference_settings)} ({study.reference_wall_s:.2f} s); {study.ladder_name} ladder, "
           f"{study.wall_time_s:.1f} s")
     keys = list(dict.fromkeys(k for p in study.points for k in p.settings))
+    requirement = ", ".join(f"{c} {t.text(CHANNELS[c][0])}" for c, t in study.requirement.items())
+    print(f"  requirement: {requirement} ({next(iter(study.requirement.values())).reason})")
     print("  " + "".join(f"{k:>12s}" for k in keys) + f"{'wall [s]':>10s}"
-          + "".join(f"{c + ' err':>18s}" for c in COMPARED) + f"{'1-ISO R':>10s}")
+          + "".join(f"{c + ' err':>18s}" for c in COMPARED) + f"{'1-ISO R':>10s}  verdict")
     for p in study.points:
         cells = "".join(f"{p.settings.get(k, ''):>12.4g}" if isinstance(p.settings.get(k), float)
                         else f"{str(p.settings.get(k, '')):>12s}" for k in keys)
@@ -404,14 +421,19 @@ def cmd_converge(args) -> int:
             print(f"  {cells}  failed: {p.failure}")
             continue
         mark = "  default" if p.is_default else ""
+        verdict = "pass" if p.meets_requirement else ",".join(sorted({v for v in p.verdicts.values() if v != "pass"}))
         print(f"  {cells}{p.wall_time_s:10.4f}" + "".join(f"{100 * p.errors[c]:16.5f} %" for c in COMPARED)
-              + f"{p.max_iso_shortfall:10.2e}{mark}")
+              + f"{p.max_iso_shortfall:10.2e}  {verdict}{mark}")
     for o in study.orders:
         print(f"  order in {o.setting} ({settings_text(o.held)}), {o.channel}: {o.order:.2f} ({o.count} points"
               + (", no trend: error range < 2x)" if o.saturated else ")"))
     for threshold, p in study.recommendations.items():
         text = f"{settings_text(p.settings)} ({p.wall_time_s:.4f} s per drop)" if p else "not reached on this ladder"
         print(f"  cheapest for <= {100 * threshold:g} % on all three peaks: {text}")
+    best = study.cheapest_meeting_requirement
+    print(f"  cheapest meeting the requirement ({requirement}): "
+          + (f"{settings_text(best.settings)} ({best.wall_time_s:.4f} s per drop)" if best
+             else "not met on this ladder"))
     if args.reports:
         from .io import atomic_write_text
         from .report.studies_page import convergence_markdown, pareto_figure
@@ -490,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated; each is judged against the reference of its kinematics (run too)")
     p.add_argument("--opt", action="append", metavar="ENGINE.KEY=VALUE", help="engine setting, e.g. mujoco.links=14")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
+    p.add_argument("--require", action="append", metavar="[CHANNEL=]PERCENT%", help=REQUIRE_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compare)
 
@@ -497,7 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reports", default="reports", help="output folder")
     p.add_argument("--scenario", action="append", help="restrict to these scenarios")
     p.add_argument("--engines", default=None, help="comma-separated subset of engines")
-    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict at the requirement fails")
+    p.add_argument("--require", action="append", metavar="[CHANNEL=]PERCENT%", help=REQUIRE_HELP)
     p.add_argument("--quick", action="store_true", help="skip the long studies")
     p.add_argument("--workers", type=int, default=None, help="processes for the scenarios (default: cores, <= 4)")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
@@ -584,6 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--envelope", action="store_true",
                    help="the ladder over the envelope of the shipped scenarios; picks on the worst case")
+    p.add_argument("--require", action="append", metavar="[CHANNEL=]PERCENT%", help=REQUIRE_HELP)
     p.set_defaults(func=cmd_converge)
 
     p = sub.add_parser("scales", help="every engine at its defaults on the paper's drop rescaled 0.01x and 100x in "

@@ -1,10 +1,21 @@
-"""Comparator: line two time histories of one scenario up and score every channel against tolerances.
+"""Comparator: line two time histories of one scenario up and judge every compared channel.
 
-Compute only: a :class:`PairComparison` is data; the report and the plots are drawn from it elsewhere.
+Two numbers per channel, kept apart:
+
+- the **requirement** (the user's and the product's: the scenario's ``[acceptance]`` table or ``--require``, 1 %
+  by default, the same for every engine) decides the **verdict**: pass when ``|error| + U`` is within its band,
+  fail when ``|error| - U`` exceeds it, undecidable otherwise (``U``: the reference peak's expanded numerical
+  uncertainty, ``verification.judge``);
+- the engine's **claim** (its own ``TOLERANCES``, which a scenario's ``[tolerances.ENGINE.CHANNEL]`` may override)
+  is shown as held or broken beside the verdict and never decides it.
+
+Both bands are ``metrics.Tolerance.band``. Compute only: a :class:`PairComparison` is data; the report and the
+plots are drawn from it elsewhere.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -17,9 +28,16 @@ from .metrics import IsoRating, Tolerance
 from .result import CHANNELS, COMPARED, Peak, TimeHistory
 
 
-def tolerance_for(engine: str, channel: str, overrides: Mapping[str, Any] | None = None) -> Tolerance:
-    """Tolerance of ``channel`` for ``engine`` against its reference: the engine's declared default, unless the
-    scenario's ``[tolerances.ENGINE.CHANNEL]`` table (keys ``rel``, ``abs_frac``) overrides it."""
+#: the accuracy requirement on every compared channel unless the scenario's [acceptance] or --require says
+#: otherwise: 1 % of the peak (docs/physics.md, "The accuracy requirement")
+DEFAULT_REQUIREMENT_REL = 0.01
+DEFAULT_REASON = "default 1 % (docs/physics.md)"
+
+
+def claim_for(engine: str, channel: str, overrides: Mapping[str, Any] | None = None) -> Tolerance:
+    """The accuracy ``engine`` claims on ``channel`` against its reference: the engine's declared ``TOLERANCES``,
+    unless the scenario's ``[tolerances.ENGINE.CHANNEL]`` table (keys ``rel``, ``abs_frac``) overrides it. A claim
+    never decides a verdict; it is shown as held or broken beside it."""
     base = engines.get(engine).tolerance(channel)
     tables = overrides or {}
     if not isinstance(tables, Mapping) or not isinstance(tables.get(engine, {}), Mapping):
@@ -32,14 +50,65 @@ def tolerance_for(engine: str, channel: str, overrides: Mapping[str, Any] | None
         raise ScenarioError(f"tolerances.{engine}.{channel}: expected a table with keys rel and/or abs_frac")
     try:
         return Tolerance(float(table.get("rel", base.rel)), float(table.get("abs_frac", base.abs_frac)),
-                         "set in the scenario file")
+                         "claim set in the scenario file")
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"tolerances.{engine}.{channel}: {exc}") from None
 
 
+def requirement_for(channel: str, acceptance: Mapping[str, Any] | None = None) -> Tolerance:
+    """The user's accuracy requirement on ``channel``, the same for every engine: the scenario's
+    ``[acceptance.CHANNEL]`` (``rel``, ``abs`` in the channel's unit; ``--require`` writes it too), else 1 %."""
+    entry = (acceptance or {}).get(channel)
+    if entry is None:
+        return Tolerance(DEFAULT_REQUIREMENT_REL, 0.0, DEFAULT_REASON)
+    return Tolerance(float(entry["rel"]), 0.0, "set by [acceptance] or --require",
+                     absolute=float(entry.get("abs", 0.0)))
+
+
+def requirements(acceptance: Mapping[str, Any] | None = None) -> dict[str, Tolerance]:
+    """Compared channel -> requirement (:func:`requirement_for`)."""
+    return {c: requirement_for(c, acceptance) for c in COMPARED}
+
+
+def parse_require(values) -> dict[str, float]:
+    """``--require`` values -> {channel: rel}: ``"1%"`` for every compared channel, ``"root_stress=0.5%"`` for one;
+    repeatable, a later value wins. A bad value is one ``CrossvalError`` naming the option and the fix."""
+    from .errors import CrossvalError
+
+    out: dict[str, float] = {}
+    example = "e.g. --require 1% or --require root_stress=0.5%"
+    for text in values or []:
+        channel, _, amount = str(text).rpartition("=")
+        channel, amount = channel.strip(), amount.strip()
+        if channel and channel not in COMPARED:
+            raise CrossvalError(f"--require {text!r}: {channel!r} is not a compared channel; use one of "
+                                f"{', '.join(COMPARED)} ({example})")
+        if not amount.endswith("%"):
+            raise CrossvalError(f"--require {text!r}: give a percentage of the peak, {example}")
+        try:
+            percent = float(amount[:-1])
+        except ValueError:
+            raise CrossvalError(f"--require {text!r}: {amount!r} is not a percentage, {example}") from None
+        if not (math.isfinite(percent) and 0 < percent < 100):
+            raise CrossvalError(f"--require {text!r}: the percentage must be above 0 and below 100, {example}")
+        for c in [channel] if channel else COMPARED:
+            out[c] = percent / 100
+    return out
+
+
+def with_requirement(scn, require: Mapping[str, float] | None):
+    """``scn`` with ``--require``'s channels' requirement replaced (``rel``; ``abs`` 0), an [acceptance] override."""
+    if not require:
+        return scn
+    overrides = {}
+    for channel, rel in require.items():
+        overrides.update({f"acceptance.{channel}.rel": rel, f"acceptance.{channel}.abs": 0.0})
+    return scn.with_overrides(overrides)
+
+
 @dataclass
 class ChannelComparison:
-    """All metrics of one channel of one engine pair."""
+    """All metrics of one channel of one engine pair, the verdict at the requirement and the engine's claim."""
 
     channel: str
     unit: str
@@ -51,18 +120,26 @@ class ChannelComparison:
     sprague_geers: tuple[float, float, float]  #: magnitude, phase, comprehensive
     iso: IsoRating | None
     time_shift: float  #: cross-correlation estimate [s] (reported, not applied)
-    tolerance: Tolerance
-    band: float  #: allowed absolute peak deviation [unit], drawn in the error plot
-    verdict: str  #: "pass", "fail", or "undecidable" (band narrower than 3 u_num of the reference peak)
+    requirement: Tolerance  #: the user's requirement, the same for every engine on the scenario
+    band: float  #: the requirement's allowed absolute peak deviation [unit], drawn in the error plot
+    verdict: str  #: "pass", "fail" or "undecidable" at the requirement (verification.judge)
+    claim: Tolerance  #: the engine's claimed accuracy (its TOLERANCES or the scenario's override)
+    claim_band: float  #: the claim's allowed absolute peak deviation [unit]
+    claim_held: bool  #: the peak deviation is within the claim's band
     time: np.ndarray = field(repr=False)  #: common time base
     reference: np.ndarray = field(repr=False)
     compared: np.ndarray = field(repr=False)
 
-    reference_uncertainty: float | None = None  #: u_num of the reference peak [unit] (None: not estimated)
+    reference_uncertainty: float | None = None  #: U of the reference peak [unit] (None: not estimated)
 
     @property
     def passed(self) -> bool:
         return self.verdict == "pass"
+
+    @property
+    def deviation(self) -> float:
+        """||peak_cmp| - |peak_ref|| [unit]: what both bands are compared with."""
+        return abs(abs(self.compared_peak.value) - abs(self.reference_peak.value))
 
     @property
     def difference(self) -> np.ndarray:
@@ -80,10 +157,13 @@ class ChannelComparison:
             "iso18571": None if iso is None else {
                 "R": iso.overall, "grade": iso.grade, "corridor": iso.corridor, "phase": iso.phase,
                 "magnitude": iso.magnitude, "slope": iso.slope},
-            "tolerance": {"rel": self.tolerance.rel, "abs_frac": self.tolerance.abs_frac, "band": self.band,
-                          "reason": self.tolerance.reason},
+            "requirement": {"rel": self.requirement.rel, "abs": self.requirement.absolute, "band": self.band,
+                            "unit": self.unit, "reason": self.requirement.reason},
             "reference_uncertainty": self.reference_uncertainty,
             "verdict": self.verdict, "passed": self.passed,
+            "claim": {"rel": self.claim.rel, "abs_frac": self.claim.abs_frac, "band": self.claim_band,
+                      "unit": self.unit, "reason": self.claim.reason},
+            "claim_held": self.claim_held,
         }
 
 
@@ -100,7 +180,7 @@ class PairComparison:
 
     @property
     def verdict(self) -> str:
-        """"fail" if any compared channel fails, else "undecidable" if any is, else "pass"."""
+        """At the requirement: "fail" if any compared channel fails, else "undecidable" if any is, else "pass"."""
         verdicts = {self.channels[c].verdict for c in COMPARED if c in self.channels}
         return "fail" if "fail" in verdicts else "undecidable" if "undecidable" in verdicts else "pass"
 
@@ -112,26 +192,38 @@ class PairComparison:
     def failed(self) -> bool:
         return self.verdict == "fail"
 
+    @property
+    def broken_claims(self) -> list[str]:
+        """Compared channels on which the engine's claimed accuracy did not hold."""
+        return [c for c in COMPARED if c in self.channels and not self.channels[c].claim_held]
+
+    @property
+    def claims_held(self) -> bool:
+        return not self.broken_claims
+
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "reference": self.reference_engine, "compared": self.compared_engine,
-                "verdict": self.verdict, "passed": self.passed, "not_provided": list(self.not_provided),
+                "verdict": self.verdict, "passed": self.passed, "claims_held": self.claims_held,
+                "broken_claims": self.broken_claims, "not_provided": list(self.not_provided),
                 "filter": f"CFC {self.cfc}" if self.cfc else "none",
                 "channels": {k: v.to_dict() for k, v in self.channels.items()}}
 
 
 def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[str, Any] | None = None,
             channels=tuple(CHANNELS), max_shift_fraction: float = 0.1,
-            uncertainty: Mapping[str, float] | None = None, full: bool = True, cfc: int | None = None
-            ) -> PairComparison:
+            uncertainty: Mapping[str, float] | None = None, full: bool = True, cfc: int | None = None,
+            acceptance: Mapping[str, Any] | None = None) -> PairComparison:
     """Align ``compared`` to ``reference`` on a common time base and score each channel.
 
     The common base is the overlap of both windows at the coarser of the two steps; peaks are taken from each
     engine's own samples (interpolation would clip them).  A time shift is estimated by cross-correlation and
-    reported, never applied.  ``uncertainty`` (channel -> u_num of the reference peak, in the channel's unit)
-    turns a verdict whose tolerance band is narrower than 3 u_num into "undecidable". ``full=False`` skips the
-    history metrics (ISO/TS 18571, Sprague-Geers, NRMSE, time shift: nan / None), for a peaks-only comparison.
-    ``cfc``: filter both histories' accelerations with that CFC class first (``filters.filter_history``); the
-    reference's ``uncertainty`` is then still that of its raw peaks.
+    reported, never applied.  ``acceptance`` is the scenario's ``[acceptance]`` table (the requirement, 1 % where
+    it names no channel); ``tolerances`` its ``[tolerances]`` table (claims overrides).  ``uncertainty``
+    (channel -> expanded u_num of the reference peak, in the channel's unit) widens the verdict's decision: pass
+    when ``|error| + U`` is within the requirement, fail when ``|error| - U`` exceeds it, else undecidable.
+    ``full=False`` skips the history metrics (ISO/TS 18571, Sprague-Geers, NRMSE, time shift: nan / None), for a
+    peaks-only comparison. ``cfc``: filter both histories' accelerations with that CFC class first
+    (``filters.filter_history``); the reference's ``uncertainty`` is then still that of its raw peaks.
     """
     if reference.scenario != compared.scenario:
         raise ValueError(f"cannot compare runs of different scenarios: {reference.scenario} vs {compared.scenario}")
@@ -143,8 +235,10 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
         ref = metrics.resample(reference.time, reference[channel], time)
         cmp_ = metrics.resample(compared.time, compared[channel], time)
         ref_peak, cmp_peak = reference.peak(channel), compared.peak(channel)
-        tol = tolerance_for(compared.engine, channel, tolerances)
-        band = tol.band(reference[channel])
+        claim = claim_for(compared.engine, channel, tolerances)
+        requirement = requirement_for(channel, acceptance)
+        band, claim_band = requirement.band(reference[channel]), claim.band(reference[channel])
+        deviation = abs(abs(cmp_peak.value) - abs(ref_peak.value))
         iso = None
         if full and channel in COMPARED:  # the main-body channels are informative: no ISO rating for them
             try:
@@ -152,9 +246,6 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
             except ValueError:
                 iso = None
         u = None if uncertainty is None else uncertainty.get(channel)
-        verdict = "pass" if tol.passes_peak(ref_peak.value, cmp_peak.value, reference[channel]) else "fail"
-        if u is not None and not verification.verdict_decidable(band, u):
-            verdict = "undecidable"
         out[channel] = ChannelComparison(
             channel=channel, unit=CHANNELS[channel][0], reference_peak=ref_peak, compared_peak=cmp_peak,
             peak_error=metrics.peak_relative_error(ref_peak.value, cmp_peak.value),
@@ -163,8 +254,9 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
             sprague_geers=metrics.sprague_geers(ref, cmp_) if full else (float("nan"),) * 3, iso=iso,
             time_shift=(metrics.estimate_time_shift(time, ref, cmp_, max_shift_fraction * (time[-1] - time[0]))
                         if full else float("nan")),
-            tolerance=tol, band=band, verdict=verdict, reference_uncertainty=u,
-            time=time, reference=ref, compared=cmp_,
+            requirement=requirement, band=band, verdict=verification.judge(deviation, band, u),
+            claim=claim, claim_band=claim_band, claim_held=bool(deviation <= claim_band),
+            reference_uncertainty=u, time=time, reference=ref, compared=cmp_,
         )
     missing = tuple(c for c in channels if c not in both)
     return PairComparison(reference.scenario, reference.engine, compared.engine, out, missing, cfc)

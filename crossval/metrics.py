@@ -351,20 +351,24 @@ def _backtrack(step: np.ndarray, i: int, j: int, band: int) -> tuple[np.ndarray,
 
 @dataclass(frozen=True)
 class Tolerance:
-    """Allowed deviation of one channel: a relative part plus an absolute part (OpenFAST-style).
+    """Allowed deviation of one channel's peak: a relative part plus an absolute part (OpenFAST-style).
 
-    ``band(y_ref) = rel * max|y_ref| + abs_frac * (max(y_ref) - min(y_ref))``. The same number decides
-    the peak verdict (:meth:`passes_peak`), is quoted in the report and is drawn as ``+-band`` around
-    zero in the error plot; the absolute part keeps a channel whose peak is near zero from demanding
-    an impossible relative accuracy.
+    ``band(y_ref) = rel * max|y_ref| + abs_frac * (max(y_ref) - min(y_ref)) + absolute`` in the channel's unit
+    (SI: m, m/s², Pa). The one band formula of crossval: the same number decides a verdict (a user's requirement,
+    ``crossval.compare``) or whether an engine's claimed accuracy held, is quoted in the report and is drawn as
+    ``+-band`` around zero in the error plot. The absolute part keeps a channel whose peak is near zero from
+    demanding an impossible relative accuracy: ``absolute`` is a fixed amount in the channel's unit (a scenario's
+    ``[acceptance.CHANNEL] abs``), ``abs_frac`` a fraction of the reference channel's range (dimensionless; what
+    an engine's ``TOLERANCES`` declare).
     """
 
     rel: float  #: relative part, times the reference's peak magnitude [-]
     abs_frac: float = 0.0  #: absolute part, times the reference channel's range [-]
     reason: str = field(default="", compare=False)  #: where the numbers come from (measurement, physics, ...)
+    absolute: float = 0.0  #: absolute part in the channel's unit [m, m/s², Pa]
 
     def __post_init__(self):
-        for name in ("rel", "abs_frac"):
+        for name in ("rel", "abs_frac", "absolute"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"tolerance {name} must be finite and non-negative, got {value}")
@@ -372,11 +376,20 @@ class Tolerance:
     def band(self, y_ref) -> float:
         """Allowed absolute deviation for the reference signal ``y_ref`` (in its unit)."""
         y_ref = np.asarray(y_ref, dtype=float)
-        return float(self.rel * np.max(np.abs(y_ref)) + self.abs_frac * np.ptp(y_ref))
+        return float(self.rel * np.max(np.abs(y_ref)) + self.abs_frac * np.ptp(y_ref) + self.absolute)
 
     def passes_peak(self, peak_ref: float, peak_cmp: float, y_ref) -> bool:
         """Whether the peak magnitudes differ by no more than :meth:`band` of ``y_ref``."""
         return abs(abs(peak_cmp) - abs(peak_ref)) <= self.band(y_ref)
+
+    def text(self, unit: str = "") -> str:
+        """``"1 %"``, ``"1 % + 2e+05 Pa"`` (the absolute part in the channel's ``unit``), ``"0.3 % + 0.001 range"``."""
+        out = f"{100 * self.rel:.3g} %"
+        if self.abs_frac:
+            out += f" + {self.abs_frac:.3g} range"
+        if self.absolute:
+            out += f" + {self.absolute:.3g}" + (f" {unit}" if unit else "")
+        return out
 
 
 # --------------------------------------------------------------------------------------------- helpers

@@ -6,9 +6,10 @@ Compute only: :func:`run_scenario` returns a :class:`ScenarioRuns` and :func:`ru
 - *numerical uncertainty of the references*: each reference peak's GCI from three coarsened runs
   (``crossval/uncertainty.py``);
 - *model-form error of the linear theory*: ``fem`` (linear) against ``fem-nl`` (large rotation), per channel;
-- *engine error*: every engine against the reference of its own beam kinematics (``engines.REFERENCES``), with a
-  verdict that says "undecidable" where the tolerance band is narrower than 3 u_num of the reference; and, for
-  context, against the other reference too.
+- *engine error*: every engine against the reference of its own beam kinematics (``engines.REFERENCES``), judged
+  against the scenario's requirement (``[acceptance]`` or ``--require``, 1 % by default, the same for every
+  engine): pass, fail, or "undecidable" where the reference's u_num straddles the requirement; the engine's own
+  claimed accuracy is shown held or broken beside it; and, for context, against the other reference too.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from . import engines, scenario as scenario_mod, validity
-from .compare import PairComparison, compare
+from .compare import PairComparison, compare, requirements, with_requirement
 from .engines import REFERENCES, RunOutcome, run_safely
 from .errors import CrossvalError
 from .metrics import peak_relative_error
 from .reference import modes as modal
-from .result import COMPARED
+from .result import CHANNELS, COMPARED
 from .runtime import log, parallel_map
 from .scenario import Scenario
 from .uncertainty import reference_uncertainty
@@ -224,7 +225,8 @@ def run_scenario(scn: Scenario, engine_names: list[str], profiles: bool = False,
 
 def _compare(runs: ScenarioRuns, ref, cmp_, key: str, uncertainty=None, full: bool = True) -> PairComparison | None:
     try:
-        return compare(ref, cmp_, runs.scenario.tolerances, uncertainty=uncertainty, full=full, cfc=runs.cfc)
+        return compare(ref, cmp_, runs.scenario.tolerances, uncertainty=uncertainty, full=full, cfc=runs.cfc,
+                       acceptance=runs.scenario.acceptance)
     except (ValueError, FloatingPointError) as exc:
         runs.comparison_errors[f"{key} vs {ref.engine}"] = str(exc)
         return None
@@ -252,13 +254,15 @@ def _cost_hint(scn: Scenario, name: str) -> float:
 
 
 def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=False, quick=False,
-            workers: int | None = None, cfc: int | None = None, check: bool = False) -> int:
+            workers: int | None = None, cfc: int | None = None, check: bool = False,
+            require: dict | None = None) -> int:
     """Run every scenario on every available engine, compare, write the reports; see ``crossval all``.
 
     ``workers``: processes the scenarios are spread over (default: the machine's cores, at most 4); the report
     is the same for any count. ``cfc``: CFC class of the accelerations in the metrics and the SRS (None: raw).
     ``check``: write nothing; compare the committed ``results.json`` in ``reports_dir`` with a fresh run of its
-    scenarios and engines (exit 1 on any difference beyond the baseline tolerance, naming it).
+    scenarios and engines (exit 1 on any difference beyond the baseline tolerance, naming it). ``require``:
+    channel -> relative requirement (``--require``, ``compare.parse_require``) replacing each scenario's.
     """
     import os
 
@@ -284,7 +288,7 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
         if not ok:
             log(f"engine {name} unavailable: {reason}")
     names = scenarios or scenario_mod.list_scenarios()
-    loaded = [scenario_mod.load(n) for n in names]
+    loaded = [with_requirement(scenario_mod.load(n), require) for n in names]
     runset = RunSet(runs={}, engines=status, started=start,
                     capabilities={n: engines.get(n).CAPABILITIES for n in status})
     from .engines.base import LIMITS
@@ -414,11 +418,14 @@ def paper_study(runset: RunSet, runnable, quick: bool = False) -> dict:
 
 
 def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict], as_json: bool = False,
-                cfc: int | None = None) -> int:
-    """``crossval compare``: each engine against the reference of its kinematics (run too if not listed).
+                cfc: int | None = None, require: dict | None = None) -> int:
+    """``crossval compare``: each engine against the reference of its kinematics (run too if not listed), judged
+    at the scenario's requirement (``require``: ``--require``, replacing its ``[acceptance]``), its claim beside.
 
-    Exit 1 when a verdict fails or an engine fails; 0 otherwise ("undecidable" verdicts do not fail).
+    Exit 1 when a verdict at the requirement fails or an engine fails; 0 otherwise ("undecidable" verdicts and
+    broken claims do not fail).
     """
+    scn = with_requirement(scn, require)
     if len(engine_names) < 1:
         raise CrossvalError("--engines: give at least one engine, e.g. --engines mujoco")
     for name in engine_names:
@@ -457,7 +464,10 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
     warnings = runs.warnings
     for w in warnings:
         log(w.line())
-    out = {"scenario": scn.name, "filter": f"CFC {cfc}" if cfc else "none", "comparisons": items,
+    out = {"scenario": scn.name, "filter": f"CFC {cfc}" if cfc else "none",
+           "requirement": {c: {"rel": t.rel, "abs": t.absolute, "reason": t.reason}
+                           for c, t in requirements(scn.acceptance).items()},
+           "comparisons": items,
            "uncertainty": {e: {c: u.u for c, u in us.items()} for e, us in runs.uncertainty.items()},
            "model_form": None if runs.model_form is None else {
                c: runs.model_form.channels[c].peak_error for c in COMPARED if c in runs.model_form.channels},
@@ -467,20 +477,26 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
         return code
     from .filters import filter_text
 
-    print(f"accelerations: {filter_text(cfc)}")
+    print(f"accelerations: {filter_text(cfc)}; requirement: "
+          + ", ".join(f"{c} {t.text(CHANNELS[c][0])}" for c, t in requirements(scn.acceptance).items()))
     for item in items:
         if "error" in item:
             print(f"{item['compared']}: FAILED: {item['error']}")
             continue
-        print(f"{scn.name}: {item['compared']} vs {item['reference']}: {item['verdict'].upper()}")
+        broken = item["broken_claims"]
+        print(f"{scn.name}: {item['compared']} vs {item['reference']}: {item['verdict'].upper()} at the requirement; "
+              + (f"claim broken on {', '.join(broken)}" if broken else "claims held"))
         for channel, c in item["channels"].items():
             iso = c["iso18571"]
-            mark = "" if channel not in COMPARED else f" {c['verdict']}"
+            compared = channel in COMPARED
             u = c["reference_uncertainty"]
-            u_text = f" u_ref {abs(u) / abs(c['reference_peak']['value']) * 100:.1e} %" if u else ""
-            print(f"  {channel:13s} peak err {100 * c['peak_error']:8.4f} % (tol {100 * c['tolerance']['rel']:.2f} %"
-                  f"{u_text})  NRMSE {100 * c['nrmse']:7.4f} %  ISO R {iso['R'] if iso else float('nan'):.3f}"
-                  f" {iso['grade'] if iso else ''}{mark}")
+            u_text = f", U_ref {abs(u) / abs(c['reference_peak']['value']) * 100:.1e} %" if u else ""
+            req = c["requirement"]
+            req_text = f"{100 * req['rel']:.3g} %" + (f" + {req['abs']:.3g} {c['unit']}" if req["abs"] else "")
+            judged = (f" (required {req_text}{u_text}) {c['verdict']}; claim {100 * c['claim']['rel']:.2f} % "
+                      f"{'held' if c['claim_held'] else 'BROKEN'}") if compared else " (informative)"
+            print(f"  {channel:13s} peak err {100 * c['peak_error']:8.4f} %{judged}  NRMSE {100 * c['nrmse']:7.4f} %"
+                  f"  ISO R {iso['R'] if iso else float('nan'):.3f} {iso['grade'] if iso else ''}")
         for channel in item["not_provided"]:
             print(f"  {channel:13s} not provided")
     if out["model_form"]:

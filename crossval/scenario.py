@@ -301,7 +301,10 @@ class Scenario:
     description: str = ""  #: one line for the report
     group: str = ""  #: report section the scenario belongs to (e.g. "tip-mass sweep")
     engines: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  #: per-engine settings
-    tolerances: Mapping[str, Any] = field(default_factory=dict)  #: comparator tolerance overrides
+    #: overrides of engines' claimed accuracy, [tolerances.ENGINE.CHANNEL] (``crossval.compare.claim_for``)
+    tolerances: Mapping[str, Any] = field(default_factory=dict)
+    #: the user's accuracy requirement, [acceptance.CHANNEL] rel / abs (``parse_acceptance``); unset channels: 1 %
+    acceptance: Mapping[str, Any] = field(default_factory=dict)
     uncertain: Mapping[str, Any] = field(default_factory=dict)  #: [uncertain] inputs (crossval.studies.reliability)
     source: str = ""  #: file the scenario came from
 
@@ -331,7 +334,7 @@ _SECTIONS = {"main_body": MainBody, "cushion": Cushion, "beam": Beam, "drop": Dr
 #: sections that may be left out (all their keys have defaults)
 _OPTIONAL_SECTIONS = {"excitation"}
 _TOP_KEYS = {"coupling", "description", "group", "name"}
-_FREE_TABLES = {"engines", "tolerances", "uncertain"}
+_FREE_TABLES = {"acceptance", "engines", "tolerances", "uncertain"}
 _POSITIVE = {
     "main_body.mass", "cushion.k0", "beam.length", "beam.density",
     "beam.youngs_modulus", "beam.allowable_stress", "beam.elastic_limit",
@@ -439,6 +442,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
     tolerances = data.get("tolerances", {})
     if not isinstance(tolerances, Mapping):
         raise ScenarioError("tolerances: expected a table")
+    acceptance = parse_acceptance(data.get("acceptance", {}))
     uncertain = data.get("uncertain", {})
     if not isinstance(uncertain, Mapping):
         raise ScenarioError('uncertain: expected a table of KEY = { dist = "...", ... }')
@@ -457,10 +461,50 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         group=_coerce("group", data.get("group", ""), "str"),
         engines=MappingProxyType({k: MappingProxyType(dict(v)) for k, v in engines.items()}),
         tolerances=MappingProxyType(_freeze(tolerances)),
+        acceptance=MappingProxyType(_freeze(acceptance)),
         uncertain=MappingProxyType(_freeze(uncertain)),
         source=source,
         **sections,
     )
+
+
+def parse_acceptance(table: Any) -> dict[str, dict[str, float]]:
+    """The ``[acceptance]`` table: per compared channel, ``rel`` (a fraction of the reference's peak magnitude:
+    0.01 is 1 %) and optional ``abs`` (a fixed amount in the channel's SI unit: m, m/s², Pa; default 0), so the
+    allowed deviation of the peak is ``rel * max|ref| + abs`` (``metrics.Tolerance``). Returns {channel: {"rel",
+    "abs"}}; a bad table is one ``ScenarioError`` naming the key."""
+    from .result import COMPARED
+
+    if not isinstance(table, Mapping):
+        raise ScenarioError("acceptance: expected tables [acceptance.CHANNEL] with rel (and abs), e.g. "
+                            "[acceptance.root_stress] rel = 0.01")
+    out = {}
+    for channel, entry in table.items():
+        key = f"acceptance.{channel}"
+        if channel not in COMPARED:
+            raise ScenarioError(f"{key}: not a compared channel; use one of {', '.join(COMPARED)}")
+        if not isinstance(entry, Mapping):
+            raise ScenarioError(f"{key}: expected a table with rel (and abs), e.g. [{key}] rel = 0.01")
+        unknown = sorted(set(entry) - {"rel", "abs"})
+        if unknown:
+            raise ScenarioError(f"unknown key '{key}.{unknown[0]}': [{key}] takes rel (fraction of the peak) and "
+                                "abs (in the channel's unit)")
+        if "rel" not in entry:
+            raise ScenarioError(f"missing key '{key}.rel': the requirement relative to the peak, e.g. rel = 0.01 "
+                                "for 1 %")
+        values = {}
+        for name in ("rel", "abs"):
+            value = entry.get(name, 0.0)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0:
+                raise ScenarioError(f"{key}.{name}: expected a finite number >= 0, got {value!r}")
+            values[name] = float(value)
+        if values["rel"] >= 1:
+            raise ScenarioError(f"{key}.rel: {values['rel']:g} is not a fraction below 1 (rel = 0.01 is 1 %)")
+        if values["rel"] == 0 and values["abs"] == 0:
+            raise ScenarioError(f"{key}: rel = 0 and abs = 0 can only be met exactly; give rel > 0 or abs > 0")
+        out[channel] = values
+    return out
 
 
 def _check_excitation(excitation: Excitation, drop: Drop) -> None:
@@ -558,6 +602,7 @@ def to_dict(scenario: Scenario) -> dict:
         out[section] = dataclasses.asdict(getattr(scenario, section))
     out["engines"] = {k: dict(v) for k, v in scenario.engines.items()}
     out["tolerances"] = _thaw(scenario.tolerances)
+    out["acceptance"] = _thaw(scenario.acceptance)
     out["uncertain"] = _thaw(scenario.uncertain)
     return out
 

@@ -57,7 +57,7 @@ is never reported below ``floor``):
     ``R >= ln r21 / ln r32`` (or only ``|e32| <= floor``): ``u = fallback_factor * max(|e21|, |e32|)``,
     flagged ``valid = False``: it is not an estimate of anything.
 
-A verdict whose tolerance band is narrower than ``3 u`` is undecidable: see :func:`verdict_decidable`.
+A verdict is pass, fail or undecidable by where ``|error| +- u`` lies against the band: see :func:`judge`.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["NumericalUncertainty", "gci", "spacing_ratios", "verdict_decidable", "KINDS"]
+__all__ = ["NumericalUncertainty", "gci", "spacing_ratios", "judge", "KINDS"]
 
 KINDS = ("monotone", "oscillatory", "divergent", "round-off")
 
@@ -266,41 +266,51 @@ def gci(values, ratios, formal_order: float, noise_floor: float = 0.0, safety_fa
     return result("monotone", u, method, fs, True, p_obs=p_obs, p_used=p_used, ext=ext, note=note)
 
 
-def verdict_decidable(tolerance_band: float, u, factor: float = 3.0) -> bool:
-    """Whether a pass/fail verdict with tolerance band ``tolerance_band`` can be decided given ``u``.
+def judge(deviation: float, band: float, uncertainty=None) -> str:
+    """Verdict of a deviation against an allowed band, given the reference's expanded uncertainty.
 
-    The rule: a verdict whose tolerance band is narrower than ``3 u_num`` is undecidable -- the
-    discretisation error alone could move the compared value across a good part of the band, so a
-    pass or a fail would say as much about the mesh as about the model (the same logic as a
-    metrology test-uncertainty ratio).  ``tolerance_band`` and ``u`` are in the same unit and of
-    the same kind (both half-widths, say).
+    The rule (the reference is known only to within ``U``, so the engine's true deviation lies in
+    ``deviation +- U``): **pass** when ``deviation + U <= band`` (within the band wherever the reference
+    truly is), **fail** when ``deviation - U > band`` (outside it wherever the reference truly is),
+    **undecidable** otherwise -- the reference is not accurate enough to judge at that band.  ``U`` is the
+    reference's ``u_num``: a grid convergence index, which carries Roache's safety factor (1.25, or 3 where the
+    observed order is off the formal one) and is read as an expanded uncertainty of ~95 % coverage (ASME V&V
+    20-2009, section 2-4), so it is used as it is, with no further coverage factor.  All three numbers are in
+    the channel's unit.
 
     Parameters
     ----------
-    tolerance_band : float
-        Allowed deviation, >= 0.
-    u : float or NumericalUncertainty
-        Numerical uncertainty; an estimate flagged not valid (divergent) makes every verdict undecidable.
-    factor : float, optional
-        The ratio required, 3.
+    deviation : float
+        ``||peak_cmp| - |peak_ref||``, >= 0.
+    band : float
+        Allowed deviation, >= 0 (``metrics.Tolerance.band``).
+    uncertainty : None, float or NumericalUncertainty
+        ``U`` of the reference peak. None: not estimated, the verdict is decided on the deviation alone. An
+        estimate flagged not valid (divergent) or not finite makes the verdict undecidable.
 
     Returns
     -------
-    bool
-        ``tolerance_band >= factor * u``; False when ``u`` is not finite or not valid.
+    str
+        ``"pass"``, ``"fail"`` or ``"undecidable"``.
     """
-    if not (tolerance_band >= 0):
-        raise ValueError(f"tolerance band must be non-negative, got {tolerance_band}")
-    if isinstance(u, NumericalUncertainty):
-        if not u.valid:
-            return False
-        u = u.u
-    u = float(u)
+    if not (band >= 0):
+        raise ValueError(f"band must be non-negative, got {band}")
+    if not (deviation >= 0):
+        raise ValueError(f"deviation must be non-negative, got {deviation}")
+    if isinstance(uncertainty, NumericalUncertainty):
+        if not uncertainty.valid:
+            return "undecidable"
+        uncertainty = uncertainty.u
+    u = 0.0 if uncertainty is None else float(uncertainty)
     if not math.isfinite(u):
-        return False
+        return "undecidable"
     if u < 0:
         raise ValueError(f"uncertainty must be non-negative, got {u}")
-    return bool(tolerance_band >= factor * u)
+    if deviation + u <= band:
+        return "pass"
+    if deviation - u > band:
+        return "fail"
+    return "undecidable"
 
 
 # --------------------------------------------------------------------------------------------- helpers

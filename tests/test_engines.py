@@ -1,6 +1,7 @@
 """Every engine against the reference of its own beam kinematics on every shipped scenario, at its defaults,
-within its declared tolerances (the same check as the report's verdict; the numbers and their reasons are the
-engine's ``TOLERANCES``); and the protocol every engine declares.
+holds its claimed accuracy (the report's "claim held"; the numbers and their reasons are the engine's
+``TOLERANCES``, or a scenario's override); and the protocol every engine declares. The verdict at the user's
+requirement is not what this checks.
 
 A geometrically nonlinear simulator is judged against ``fem-nl``, a linear method against ``fem``: on the
 large-deflection scenarios the two references differ by the linear theory's model-form error (0.2-0.8 %), which
@@ -28,7 +29,7 @@ def _available(name):
 
 @pytest.mark.parametrize("scenario_name", scenario.shipped_scenarios())
 @pytest.mark.parametrize("engine_name", ENGINES)
-def test_engine_meets_its_tolerances_against_its_reference(engine_name, scenario_name):
+def test_engine_holds_its_claims_against_its_reference(engine_name, scenario_name):
     _available(engine_name)
     reference = engines.reference_for(engine_name)
     scn = scenario.load(scenario_name)
@@ -37,8 +38,8 @@ def test_engine_meets_its_tolerances_against_its_reference(engine_name, scenario
     except UnsupportedScenario as exc:
         pytest.skip(f"not supported: {exc}")
     pair = compare(default_run(reference, scenario_name), result, scn.tolerances, channels=COMPARED)
-    failing = {c: f"{100 * v.peak_error:.3f} % > {100 * v.tolerance.rel:.2f} %" for c, v in pair.channels.items()
-               if not v.passed}
+    failing = {c: f"{100 * v.peak_error:.3f} % > {100 * v.claim.rel:.2f} %" for c, v in pair.channels.items()
+               if not v.claim_held}
     assert not failing, f"{engine_name} vs {reference} on {scenario_name}: {failing}"
 
 

@@ -206,6 +206,11 @@ def test_tolerance_band_is_relative_plus_absolute_part():
     assert tolerance.passes_peak(-3.0, 2.7, ref), "peaks are compared by magnitude"
     with pytest.raises(ValueError, match="non-negative"):
         Tolerance(rel=-0.1, abs_frac=0.0)
+    # a requirement's absolute part is a fixed amount in the channel's unit, added to the same band
+    fixed = Tolerance(rel=0.1, absolute=0.25)
+    assert fixed.band(ref) == pytest.approx(0.1 * 3.0 + 0.25) and fixed.text("Pa") == "10 % + 0.25 Pa"
+    with pytest.raises(ValueError, match="absolute must be finite and non-negative"):
+        Tolerance(rel=0.1, absolute=float("nan"))
 
 
 # --------------------------------------------------------------------------------------------- oracle

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from crossval import engines, pipeline, scenario
-from crossval.compare import compare, tolerance_for
+from crossval.compare import claim_for, compare, requirement_for
 from crossval.errors import ScenarioError
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -82,33 +82,40 @@ def test_comparison_of_identical_runs_is_perfect(baseline):
         assert abs(c.time_shift) < 1e-12
 
 
-def test_tolerance_override_from_scenario(baseline):
-    tol = tolerance_for("mujoco", "tip_rel_acc", {"mujoco": {"tip_rel_acc": {"rel": 0.02}}})
-    assert tol.rel == 0.02 and tolerance_for("mujoco", "tip_rel_acc").rel == 0.005
+def test_claim_override_from_scenario_and_the_default_requirement(baseline):
+    """[tolerances.ENGINE.CHANNEL] overrides an engine's claim; the requirement is the scenario's, 1 % by default."""
+    tol = claim_for("mujoco", "tip_rel_acc", {"mujoco": {"tip_rel_acc": {"rel": 0.02}}})
+    assert tol.rel == 0.02 and claim_for("mujoco", "tip_rel_acc").rel == 0.005
     with pytest.raises(ScenarioError, match="tolerances.mujoco.tip_rel_acc"):
-        tolerance_for("mujoco", "tip_rel_acc", {"mujoco": {"tip_rel_acc": {"relative": 0.02}}})
+        claim_for("mujoco", "tip_rel_acc", {"mujoco": {"tip_rel_acc": {"relative": 0.02}}})
+    assert requirement_for("root_stress").rel == 0.01 and requirement_for("root_stress").absolute == 0
+    assert requirement_for("root_stress", {"root_stress": {"rel": 0.005, "abs": 1e5}}).band([2e7, -4e7]) == \
+        pytest.approx(0.005 * 4e7 + 1e5)
 
 
 def test_compare_cli_json():
-    """ifdm (linear) is judged against fem, which compare runs on its own; the JSON names the reference."""
+    """ifdm (linear) is judged against fem, which compare runs on its own; the JSON names the reference and carries
+    both the verdict at the requirement (10 % here: a pass) and the engine's claim."""
     proc = subprocess.run([sys.executable, "-m", "crossval", "compare", "hao_chen_2015", "--engines", "ifdm",
-                           "--json"], capture_output=True, text=True)
+                           "--require", "10%", "--json"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     comparison = data["comparisons"][0]
     assert comparison["compared"] == "ifdm" and comparison["reference"] == "fem"
+    assert comparison["verdict"] == "pass" and comparison["claims_held"] and comparison["broken_claims"] == []
     channel = comparison["channels"]["root_stress"]
-    assert channel["peak_error"] < channel["tolerance"]["rel"] and channel["iso18571"]["grade"] == "excellent"
+    assert channel["requirement"]["rel"] == 0.1 and channel["verdict"] == "pass"
+    assert channel["peak_error"] < channel["claim"]["rel"] and channel["claim_held"] is True
+    assert channel["iso18571"]["grade"] == "excellent" and data["requirement"]["root_stress"]["rel"] == 0.1
     assert isinstance(data["warnings"], list) and data["uncertainty"]["fem"]["root_stress"] > 0
 
 
 def test_compare_exits_1_on_a_failed_verdict_and_takes_engine_options():
-    """A too-coarse ifdm step (--opt ifdm.dt=...) fails its verdict: compare exits 1 and says FAIL."""
+    """A too-coarse ifdm step (--opt ifdm.dt=...) fails the default 1 % requirement: compare exits 1, says FAIL."""
     proc = subprocess.run([sys.executable, "-m", "crossval", "compare", "hao_chen_2015", "--engines", "ifdm",
-                           "--opt", "ifdm.dt=1e-4", "--set", "tolerances.ifdm.tip_rel_acc.rel=0.001"],
-                          capture_output=True, text=True)
+                           "--opt", "ifdm.dt=1e-4"], capture_output=True, text=True)
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert "FAIL" in proc.stdout
+    assert "FAIL at the requirement" in proc.stdout
 
 
 def test_rerun_gives_the_same_numbers(baseline):
@@ -133,24 +140,35 @@ def test_validity_warnings_flag_large_deflection_yield_and_range(baseline):
 
 def test_strict_exits_1_on_a_failed_verdict(tmp_path):
     """A verdict failure alone exits 0 (everything ran) unless --strict. ifdm's tip_rel_acc is ~1.6 % off fem at its
-    defaults (tests/test_ifdm.py), so 0.5 % fails, and fem's u_num (~1e-5 relative) leaves that band decidable."""
+    defaults (tests/test_ifdm.py), so a 0.5 % requirement fails, and fem's u_num (~1e-4 relative) leaves it
+    decidable."""
     tight = tmp_path / "tight.toml"
     tight.write_text((scenario.MODELS_DIR / "hao_chen_2015.toml").read_text().replace(
-        'name = "hao_chen_2015"', 'name = "tight"') + "\n[tolerances.ifdm.tip_rel_acc]\nrel = 0.005\n")
+        'name = "hao_chen_2015"', 'name = "tight"') + "\n[acceptance.tip_rel_acc]\nrel = 0.005\n")
     kwargs = dict(reports_dir=tmp_path / "out", scenarios=[str(tight)], engine_names="fem,ifdm", quick=True)
     assert pipeline.run_all(**kwargs) == 0
     assert pipeline.run_all(strict=True, **kwargs) == 1
     assert "**FAIL**" in (tmp_path / "out" / "index.md").read_text()
 
 
-def test_a_tolerance_below_the_reference_uncertainty_is_undecidable(baseline):
-    """A band narrower than 3 u_num of the reference peak can neither pass nor fail."""
+def test_the_reference_uncertainty_makes_a_verdict_undecidable(baseline):
+    """pass when |error| + U is within the requirement, fail when |error| - U exceeds it, undecidable between: ifdm's
+    tip_rel_acc error e against a reference known to 0.1 % of its peak (U), at requirements e - U/2 (undecidable),
+    e + 2U (pass) and e - 2U (fail); with no U the first is a plain fail."""
     fem, ifdm = engines.get("fem").run(baseline), engines.get("ifdm").run(baseline)
-    u = {"tip_rel_acc": 1e-3 * fem.peak("tip_rel_acc").abs}  # a reference known to 0.1 %
-    tight = {"ifdm": {"tip_rel_acc": {"rel": 2e-3}, "root_stress": {"rel": 0.05}}}
-    pair = compare(fem, ifdm, tight, uncertainty=u)
-    assert pair.channels["tip_rel_acc"].verdict == "undecidable"  # 0.2 % band < 3 x 0.1 %
-    assert pair.channels["root_stress"].verdict == "pass"  # no uncertainty given: decided
+    peak = fem.peak("tip_rel_acc").abs
+    error = abs(ifdm.peak("tip_rel_acc").abs - peak) / peak
+    u = {"tip_rel_acc": 1e-3 * peak}
+
+    def verdict(rel, uncertainty=u):
+        return compare(fem, ifdm, uncertainty=uncertainty, acceptance={"tip_rel_acc": {"rel": rel, "abs": 0.0}})
+
+    pair = verdict(error - 0.5e-3)
+    assert pair.channels["tip_rel_acc"].verdict == "undecidable"
+    assert pair.channels["root_stress"].verdict == "pass"  # no uncertainty given for it: decided, 1 % default
     assert pair.verdict == "undecidable" and not pair.failed
-    loose = compare(fem, ifdm, {"ifdm": {"tip_rel_acc": {"rel": 2e-3}}}, uncertainty={"tip_rel_acc": 0.0})
-    assert loose.channels["tip_rel_acc"].verdict == "fail"  # same band, exact reference: ifdm's 1.6 % fails
+    assert verdict(error + 2e-3).channels["tip_rel_acc"].verdict == "pass"
+    assert verdict(error - 2e-3).channels["tip_rel_acc"].verdict == "fail"
+    assert verdict(error - 0.5e-3, {"tip_rel_acc": 0.0}).channels["tip_rel_acc"].verdict == "fail"
+    # the engine's claim is the same in all four: the requirement decides, the claim is only shown
+    assert len({verdict(r).channels["tip_rel_acc"].claim_held for r in (error - 2e-3, error + 2e-3)}) == 1

@@ -36,7 +36,7 @@ def test_every_page_names_the_version_commit_and_date(reports):
         if info["commit"]:
             assert info["commit"][:12] in stamped[0]
     document = json.loads((reports / "results.json").read_text())
-    assert document["schema"] == "crossval.results/1" and document["made_by"]["date"] == info["date"]
+    assert document["schema"] == "crossval.results/2" and document["made_by"]["date"] == info["date"]
 
 
 def test_the_check_passes_on_fresh_reports_and_catches_a_changed_peak(reports, capsys):
@@ -61,13 +61,15 @@ def test_the_check_catches_a_changed_verdict_and_a_stale_page(reports, capsys):
     original, page = path.read_text(), index.read_text()
     try:
         document = json.loads(original)
-        document["scenarios"]["hao_chen_2015"]["verdicts"]["ifdm"]["verdict"] = "fail"
+        entry = document["scenarios"]["hao_chen_2015"]["verdicts"]["ifdm"]
+        now = entry["verdict"]  # at the default 1 % requirement: ifdm's ~1.6 % tip_rel_acc fails
+        entry["verdict"] = committed = "pass" if now == "fail" else "fail"
         path.write_text(json.dumps(document))
         index.write_text(re.sub(r"\*Made by [^\n]*", "*Made by crossval 0.0.1 · commit 000000000000 · 2000-01-01.*",
                                 page))
         assert cli.main(["all", "--check", "--reports", str(reports)]) == 1
         out = capsys.readouterr().out
-        assert "hao_chen_2015 ifdm: verdict fail in the reports, pass now" in out
+        assert f"hao_chen_2015 ifdm: verdict {committed} in the reports, {now} now" in out
         assert "index.md: not made by the run that wrote results.json" in out
     finally:
         path.write_text(original)

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from crossval.verification import NumericalUncertainty, gci, spacing_ratios, verdict_decidable
+from crossval.verification import NumericalUncertainty, gci, judge, spacing_ratios
 
 
 def power_law(phi0, c, p, h, extra=lambda h: 0.0):
@@ -170,17 +170,21 @@ def test_to_dict_and_summary():
         res.u = 0.0  # frozen
 
 
-def test_verdict_decidable():
-    assert verdict_decidable(3.0, 1.0)
-    assert not verdict_decidable(2.999, 1.0)
-    assert verdict_decidable(0.0, 0.0)
-    assert not verdict_decidable(1.0, math.nan) and not verdict_decidable(1e300, math.inf)
+def test_judge_pass_fail_undecidable():
+    """pass when |error| + U is within the band, fail when |error| - U exceeds it, undecidable between."""
+    assert judge(0.5, 1.0) == "pass" and judge(1.0, 1.0) == "pass" and judge(1.001, 1.0) == "fail"  # no U
+    assert judge(0.5, 1.0, 0.5) == "pass" and judge(0.5, 1.0, 0.6) == "undecidable"
+    assert judge(1.5, 1.0, 0.4) == "fail" and judge(1.5, 1.0, 0.5) == "undecidable"
+    assert judge(0.0, 0.0, 0.0) == "pass"
+    assert judge(0.1, 1.0, math.nan) == "undecidable" and judge(0.0, 1e300, math.inf) == "undecidable"
     res = gci((1.01, 1.0225, 1.050625), (1.5, 1.5), formal_order=2)  # u = 0.0125
     assert isinstance(res, NumericalUncertainty)
-    assert verdict_decidable(0.0375, res) and not verdict_decidable(0.037, res)
-    assert not verdict_decidable(1e6, gci((1.0, 1.1, 1.15), (2.0, 2.0), 2))  # divergent: never decidable
+    assert judge(0.025, 0.0375, res) == "pass" and judge(0.0251, 0.0375, res) == "undecidable"
+    assert judge(0.0, 1e6, gci((1.0, 1.1, 1.15), (2.0, 2.0), 2)) == "undecidable"  # divergent: never decided
     with pytest.raises(ValueError):
-        verdict_decidable(-1.0, 0.1)
+        judge(0.1, -1.0, 0.1)
+    with pytest.raises(ValueError):
+        judge(0.1, 1.0, -0.1)
 
 
 # --------------------------------------------------------------------------------------------- NPARC verify port

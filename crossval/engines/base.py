@@ -7,7 +7,8 @@ Everything the rest of crossval needs to know about an engine travels with that 
 - ``name``, ``description``;
 - ``SETTINGS``: each setting's default (whose type is the setting's type), a one-line meaning, allowed values;
 - ``LADDERS``: what "finer" means for the convergence study (``"quick"`` and ``"full"`` lists of overrides);
-- ``TOLERANCES``: the default verdict tolerance per compared channel, each with the reason for its number;
+- ``TOLERANCES``: the accuracy the engine claims per compared channel, each with the reason for its number (shown
+  as held or broken beside the verdict, which is taken at the user's requirement: ``crossval.compare``);
 - ``CAPABILITIES``: beam kinematics (``linear`` or ``large-rotation``), the channels it provides, whether it has
   natural frequencies and along-beam profiles, whether it is a reference solver, which simulator package runs it;
 - ``versions()``: the package versions behind its numbers.
@@ -200,7 +201,7 @@ class Engine:
     SETTINGS: Mapping[str, Setting] = {}
     #: "quick" and "full" lists of settings overrides, coarse to fine; the defaults are always added as a rung
     LADDERS: Mapping[str, list] = {}
-    #: compared channel -> default tolerance against the reference of the engine's kinematics
+    #: compared channel -> claimed accuracy against the reference of the engine's kinematics (never the verdict)
     TOLERANCES: Mapping[str, Tolerance] = {}
     CAPABILITIES: Capabilities = Capabilities("linear")
     #: compared channel -> the paper's own published agreement of this method with its FEM (only the paper's methods)
@@ -208,7 +209,7 @@ class Engine:
     #: median wall time per baseline drop [s] the benchmark compares against (None: no target)
     BENCH_TARGET_S: float | None = None
     #: envelope (``crossval.validity.envelope_quantities``) on which the defaults were shown to converge: by default
-    #: the span of the shipped scenarios, on which tests/test_engines.py holds every engine to its tolerances
+    #: the span of the shipped scenarios, on which tests/test_engines.py checks every engine's claims
     VALIDATED: Mapping[str, tuple[float, float]] = {
         "tip_mass_ratio": (0.45, 1.81), "slenderness": (33.0, 100.1), "frequency_ratio": (2.3, 16.1)}
 
@@ -230,7 +231,7 @@ class Engine:
         return {"crossval": __version__, "numpy": np.__version__, "scipy": scipy.__version__}
 
     def tolerance(self, channel: str) -> Tolerance:
-        """Default tolerance of ``channel`` (compared channels are declared; main-body ones are informative)."""
+        """Claimed accuracy on ``channel`` (compared channels are declared; main-body ones are informative)."""
         return self.TOLERANCES.get(channel, INFORMATIVE_TOLERANCE)
 
     # ------------------------------------------------------------------------------------------ settings

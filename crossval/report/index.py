@@ -7,7 +7,7 @@ import numpy as np
 
 from ..engines import REFERENCES
 from ..result import COMPARED
-from .render import LABEL, VERDICT, markdown_table, percent
+from .render import LABEL, VERDICT, claim_text, markdown_table, pair_verdict, percent
 
 LINEAR, LARGE = REFERENCES["linear"], REFERENCES["large-rotation"]
 
@@ -26,9 +26,13 @@ Three kinds of difference are kept apart (ASME V&V 10/20):
 
 For the three quantities the paper compares — the tip's displacement and acceleration relative to the body and the
 bending stress at the clamp — the verdict table gives each engine's **peak error** (difference of the largest
-absolute values, relative to the reference's), the **tolerance** it was held to and the **verdict**: pass, FAIL,
-or *undecidable* when the tolerance band is narrower than 3 u_num of the reference (the reference is not accurate
-enough to judge at that tolerance), plus the **ISO/TS 18571** grade of the whole time history (excellent > 0.94,
+absolute values, relative to the reference's) and its **verdict at the requirement**: the accuracy the product
+needs, the same for every engine on a scenario (the scenario's `[acceptance]` table or `--require`; by default
+1 % on each of the three, docs/physics.md). **pass** when the error plus the reference's numerical uncertainty is
+within the requirement, **FAIL** when the error minus that uncertainty exceeds it, *undecidable* otherwise (the
+reference is not accurate enough to judge at that requirement). Beside it, **claim held / claim broken**: whether
+the engine met the accuracy it claims for itself (its module's `TOLERANCES`, the figure after "claim"); a claim
+never decides the verdict. Then the **ISO/TS 18571** grade of the whole time history (excellent > 0.94,
 good > 0.80, fair > 0.58, else poor). Follow a scenario's link for its time histories, error curves, frequencies
 and provenance (engine version, settings, wall time).
 """
@@ -39,7 +43,9 @@ def _verdict_cell(comparison, channel: str) -> str:
         return "not provided"
     c = comparison.channels[channel]
     grade = c.iso.grade if c.iso else "–"
-    return f"{percent(c.peak_error)} (tol {100 * c.tolerance.rel:.2f} %) {VERDICT[c.verdict]} · ISO {grade}"
+    return (f"{percent(c.peak_error)} (required {c.requirement.text(c.unit)}) {VERDICT[c.verdict]} · "
+            f"{claim_text(c.claim_held)} ({c.claim.text()}) · ISO {grade}")
+
 
 
 def drift_markdown(runset) -> str:
@@ -79,18 +85,22 @@ def index_markdown(runset) -> str:
                               rows))
     out.append(f"\nScenarios: {len(runset.runs)}; total wall time of this `python -m crossval all`: "
                f"{runset.total_wall_s:.1f} s.\n")
-    out.append("\n## Verdicts (each engine against the reference of its kinematics)\n")
+    out.append("\n## Verdicts at the requirement (each engine against the reference of its kinematics)\n\n")
+    out.append("The requirement is the scenario's: 1 % of each peak unless its `[acceptance]` table or `--require` "
+               "says otherwise (each cell names it). A claim held or broken is the engine's own promise, shown "
+               "beside the verdict; it does not decide it.\n\n")
     rows = []
     for name, runs in runset.runs.items():
         for engine, comparison in runs.comparisons.items():
             rows.append([f"[{name}]({name}.md)", f"`{engine}`", f"`{comparison.reference_engine}`"]
-                        + [_verdict_cell(comparison, c) for c in COMPARED] + [VERDICT[comparison.verdict]])
+                        + [_verdict_cell(comparison, c) for c in COMPARED] + [pair_verdict(comparison)])
         for engine, outcome in runs.outcomes.items():
             if outcome.unsupported:
                 rows.append([f"[{name}]({name}.md)", f"`{engine}`", "–", outcome.error, "", "", "not supported"])
         for engine, reason in runs.missing_verdicts().items():
             rows.append([f"[{name}]({name}.md)", f"`{engine}`", "–", reason, "", "", "**FAILED**"])
-    out.append(markdown_table(["scenario", "engine", "reference", *[LABEL[c] for c in COMPARED], "verdict"], rows))
+    out.append(markdown_table(["scenario", "engine", "reference", *[LABEL[c] for c in COMPARED],
+                               "verdict at the requirement · claim"], rows))
     out.append("\n## The linear theory's model-form error (`" + LINEAR + "` against `" + LARGE + "`)\n\n")
     rows = [[f"[{name}]({name}.md)"] + [percent(runs.model_form.channels[c].peak_error) for c in COMPARED]
             for name, runs in runset.runs.items() if runs.model_form is not None]

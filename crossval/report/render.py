@@ -18,8 +18,33 @@ LABEL = {
     "tip_rel_disp": "tip relative displacement", "tip_rel_acc": "tip relative acceleration",
     "root_stress": "root bending stress",
 }
-#: how a verdict reads in a table
-VERDICT = {"pass": "pass", "fail": "**FAIL**", "undecidable": "undecidable (band < 3 u_num)"}
+#: how a verdict at the requirement reads in a table
+VERDICT = {"pass": "pass", "fail": "**FAIL**",
+           "undecidable": "undecidable (|error| ± U_ref straddles the requirement)"}
+
+
+def claim_text(held: bool) -> str:
+    """How an engine's claimed accuracy reads beside the verdict."""
+    return "claim held" if held else "*claim broken*"
+
+
+def pair_verdict(comparison) -> str:
+    """An engine pair's verdict at the requirement and whether the engine's claims held."""
+    broken = comparison.broken_claims
+    claims = "claims held" if not broken else "*claim broken*: " + ", ".join(LABEL[c] for c in broken)
+    return f"{VERDICT[comparison.verdict]} · {claims}"
+
+
+def requirement_text(requirements: dict, scale_unit: dict | None = None) -> str:
+    """``tip relative displacement 1 %, ...`` with each absolute part in the display unit, and the source."""
+    scale_unit = scale_unit or DISPLAY
+    parts = []
+    for channel, t in requirements.items():
+        scale, unit = scale_unit[channel]
+        text = f"{100 * t.rel:.3g} %" + (f" + {t.absolute * scale:.3g} {unit}" if t.absolute else "")
+        parts.append(f"{LABEL[channel]} {text}")
+    reasons = sorted({t.reason for t in requirements.values()})
+    return ", ".join(parts) + f"; source: {'; '.join(reasons)}"
 
 
 def pyplot():

@@ -4,8 +4,8 @@ still agree with a fresh run (``python -m crossval all --check``).
 The check holds every peak to the stored-baseline tolerance of its engine and channel (``crossval/baseline.py``:
 the measured machine-to-machine noise floor times a margin): a peak moves by at most ``abs_frac * range + rtol *
 |peak|`` when its history stays inside the band, and the range is at most twice the peak, so ``(2 abs_frac + rtol)
-|peak|``; a peak error (a ratio of two peaks) by at most the sum of the two engines' relative bands. Verdicts,
-failures and "not supported" must be identical.
+|peak|``; a peak error (a ratio of two peaks) by at most the sum of the two engines' relative bands. Verdicts (at
+the requirement), claims (held or broken), the requirement itself, failures and "not supported" must be identical.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from ..io import atomic_write_text
 from ..provenance import build_info, stamp
 from ..result import COMPARED
 
-SCHEMA = "crossval.results/1"
+SCHEMA = "crossval.results/2"  #: 2: verdicts at the user's requirement, the engines' claims beside them
 
 
 def _number(value):
@@ -44,8 +44,12 @@ def scenario_entry(runs) -> dict:
     for name, comparison in runs.comparisons.items():
         out["verdicts"][name] = {
             "reference": comparison.reference_engine, "verdict": comparison.verdict,
+            "claims_held": comparison.claims_held,
             "channels": {c: {"peak_error": _number(ch.peak_error), "verdict": ch.verdict,
-                             "tolerance_rel": ch.tolerance.rel}
+                             "requirement": {"rel": ch.requirement.rel, "abs": ch.requirement.absolute,
+                                             "unit": ch.unit, "reason": ch.requirement.reason},
+                             "claim": {"rel": ch.claim.rel, "abs_frac": ch.claim.abs_frac, "reason": ch.claim.reason},
+                             "claim_held": ch.claim_held}
                          for c, ch in comparison.channels.items() if c in COMPARED}}
     for name, channels in runs.uncertainty.items():
         out["uncertainty"][name] = {c: _number(u.u) for c, u in channels.items()}
@@ -112,12 +116,15 @@ def differences(committed: dict, fresh: dict) -> list[str]:
                 continue
             if a["verdict"] != b["verdict"]:
                 out.append(f"{name} {engine}: verdict {a['verdict']} in the reports, {b['verdict']} now")
+            if a["claims_held"] != b["claims_held"]:
+                out.append(f"{name} {engine}: claims held {a['claims_held']} in the reports, {b['claims_held']} now")
             band = {c: _peak_band(engine, c) + _peak_band(a["reference"], c) for c in a["channels"]}
             for channel, ca in a["channels"].items():
                 cb = b["channels"].get(channel, {})
-                if ca["verdict"] != cb.get("verdict"):
-                    out.append(f"{name} {engine} {channel}: verdict {ca['verdict']} in the reports, "
-                               f"{cb.get('verdict')} now")
+                for key in ("requirement", "verdict", "claim_held"):
+                    if ca[key] != cb.get(key):
+                        out.append(f"{name} {engine} {channel}: {key.replace('_', ' ')} {ca[key]} in the reports, "
+                                   f"{cb.get(key)} now")
                 ea, eb = ca["peak_error"], cb.get("peak_error")
                 if (ea is None) != (eb is None) or (ea is not None and abs(eb - ea) > band[channel]):
                     out.append(f"{name} {engine} {channel}: peak error {ea} in the reports, {eb} now "

@@ -13,8 +13,9 @@ from ..filters import filter_text
 from ..io import atomic_write_text
 from ..reference.modes import PAPER_TABLE3_HZ
 from ..result import CHANNELS, COMPARED, settings_text
-from .render import (DISPLAY, LABEL, VERDICT, engine_style, markdown_table, percent, pyplot, save_figure, thin,
-                     with_uncertainty)
+from ..compare import requirements
+from .render import (DISPLAY, LABEL, VERDICT, claim_text, engine_style, markdown_table, pair_verdict, percent, pyplot,
+                     requirement_text, save_figure, thin, with_uncertainty)
 
 
 def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) -> list[Path]:
@@ -50,8 +51,8 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
         written.append(figure)
         out.append("\n## Time histories and differences from the reference of each engine's kinematics\n\n"
                    f"![time histories](figures/{figure.name})\n\nRight column: an engine minus its reference on the "
-                   "common time base; the shaded band is its tolerance band (the same number that decides the "
-                   "verdict).\n")
+                   "common time base; the shaded band is the requirement's band around the reference peak (the same "
+                   "number that decides the verdict).\n")
     out.append(_frequencies(runs))
     if runs.spectra:
         path = figures / f"{scn.name}_srs.png"
@@ -141,9 +142,14 @@ def _model_form(runs) -> str:
 
 
 def _errors(runs) -> str:
+    scn = runs.scenario
     out = ["\n## Engine errors against both references (the paper's measure: relative error of the extremum)\n\n"
-           "The verdict uses the reference of the engine's own kinematics; the other column shows how much of an "
-           "engine's difference from the other reference is the linear theory's model-form error. "
+           f"Requirement on this scenario, the same for every engine: {requirement_text(requirements(scn.acceptance))}."
+           " The verdict uses the reference of the engine's own kinematics: pass when the error plus the reference's "
+           "numerical uncertainty is within the requirement, FAIL when the error minus it exceeds it, undecidable "
+           "otherwise; beside it, whether the engine held the accuracy it claims for itself (its `TOLERANCES`), "
+           "which does not decide the verdict. The other column shows how much of an engine's difference from the "
+           "other reference is the linear theory's model-form error. "
            f"Accelerations: {filter_text(runs.cfc)}.\n\n"]
     rows = []
     for engine, comparison in runs.comparisons.items():
@@ -152,7 +158,7 @@ def _errors(runs) -> str:
             if comp is None:
                 continue
             cells = [percent(comp.channels[c].peak_error) if c in comp.channels else "not provided" for c in COMPARED]
-            verdict = VERDICT[comp.verdict] if role == "verdict" else "–"
+            verdict = pair_verdict(comp) if role == "verdict" else "–"
             rows.append([f"`{engine}`", f"`{comp.reference_engine}` ({role})", *cells, verdict])
         agreement = _paper_agreement(engine, runs)
         if agreement:
@@ -161,11 +167,12 @@ def _errors(runs) -> str:
         rows.append([f"`{engine}`", "–", reason, "", "", "**FAILED**"])
     if not rows:
         return "".join(out) + "No engine other than the references ran.\n"
-    out.append(markdown_table(["engine", "against", *[LABEL[c] for c in COMPARED], "verdict"], rows))
+    out.append(markdown_table(["engine", "against", *[LABEL[c] for c in COMPARED],
+                               "verdict at the requirement · claim"], rows))
     out.append("\nAll metrics per channel against the verdict's reference (NRMSE = RMS difference over the "
                "reference's range; S&G = Sprague-Geers magnitude/phase/comprehensive; time shift by "
-               "cross-correlation, reported, not applied; ISO/TS 18571 overall rating R and its grade; tolerance "
-               "with its reason):\n\n")
+               "cross-correlation, reported, not applied; ISO/TS 18571 overall rating R and its grade; the "
+               "requirement's band and the verdict; the engine's claimed band with its reason, held or broken):\n\n")
     rows = []
     for engine, comparison in runs.comparisons.items():
         for channel, c in comparison.channels.items():
@@ -175,12 +182,15 @@ def _errors(runs) -> str:
             rows.append([f"`{engine}`", channel, percent(c.peak_error), f"{c.peak_time_difference * 1e3:+.3f} ms",
                          percent(c.nrmse), f"{m:+.2e} / {p:.2e} / {comp:.2e}", f"{c.time_shift * 1e6:+.1f} µs",
                          f"{c.iso.overall:.3f} {c.iso.grade}" if c.iso else "–",
-                         f"±{c.band * scale:.3g} {unit} ({c.tolerance.reason})" if compared else "–",
-                         VERDICT[c.verdict] if compared else "info"])
+                         f"±{c.band * scale:.3g} {unit} ({c.requirement.text(c.unit)})" if compared else "–",
+                         VERDICT[c.verdict] if compared else "info",
+                         (f"±{c.claim_band * scale:.3g} {unit} ({c.claim.text()}: {c.claim.reason})"
+                          if compared else "–"),
+                         claim_text(c.claim_held) if compared else "–"])
         for channel in comparison.not_provided:
-            rows.append([f"`{engine}`", channel, "not provided", "", "", "", "", "", "", ""])
+            rows.append([f"`{engine}`", channel, "not provided", "", "", "", "", "", "", "", "", ""])
     out.append(markdown_table(["engine", "channel", "peak error", "peak time diff", "NRMSE", "S&G M / P / C",
-                               "time shift", "ISO R", "tolerance band", "verdict"], rows))
+                               "time shift", "ISO R", "requirement band", "verdict", "claimed band", "claim"], rows))
     for key, message in runs.comparison_errors.items():
         out.append(f"\nComparison {key} failed: {message}\n")
     return "".join(out)

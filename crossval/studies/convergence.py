@@ -12,6 +12,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from .. import engines
+from ..compare import requirements
 from ..errors import CrossvalError
 from ..result import COMPARED, TimeHistory, jsonable, settings_text
 from ..scenario import Scenario
@@ -31,6 +32,7 @@ class LadderPoint:
     peaks: dict = field(default_factory=dict)  #: compared channel -> signed peak
     errors: dict = field(default_factory=dict)  #: compared channel -> relative peak error
     iso_shortfall: dict = field(default_factory=dict)  #: compared channel -> 1 - ISO/TS 18571 R
+    verdicts: dict = field(default_factory=dict)  #: compared channel -> verdict at the scenario's requirement
     wall_time_s: float = math.nan  #: per drop; the fastest of up to 3 runs when a run is under 0.1 s
     settings_used: dict = field(default_factory=dict)  #: everything the engine reports (steps used, ...)
     failure: str = ""  #: why the engine refused or failed these settings
@@ -46,6 +48,11 @@ class LadderPoint:
     @property
     def max_iso_shortfall(self) -> float:
         return max(self.iso_shortfall.values()) if self.iso_shortfall else math.nan
+
+    @property
+    def meets_requirement(self) -> bool:
+        """Every compared peak passes the scenario's requirement (``[acceptance]`` / ``--require``, 1 % default)."""
+        return self.ok and bool(self.verdicts) and all(v == "pass" for v in self.verdicts.values())
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,13 @@ class ConvergenceStudy:
     reference_wall_s: float
     reference_peaks: dict
     wall_time_s: float  #: of the whole study
+    requirement: dict = field(default_factory=dict)  #: compared channel -> the requirement (metrics.Tolerance)
+
+    @property
+    def cheapest_meeting_requirement(self) -> LadderPoint | None:
+        """The cheapest rung whose three peaks pass the requirement (None: no rung does)."""
+        passing = [p for p in self.points if p.meets_requirement]
+        return min(passing, key=lambda p: p.wall_time_s) if passing else None
 
     @property
     def default(self) -> LadderPoint | None:
@@ -148,9 +162,10 @@ def _ladder_point(engine: engines.Engine, scn: Scenario, reference: Reference, o
     point.errors = peak_errors(reference.peaks, point.peaks)
     point.wall_time_s = result.wall_time_s
     point.settings_used = jsonable(result.settings)
-    comparison = compare(reference.history, result, scn.tolerances, channels=COMPARED)
+    comparison = compare(reference.history, result, scn.tolerances, channels=COMPARED, acceptance=scn.acceptance)
     point.iso_shortfall = {c: (1.0 - ch.iso.overall) if ch.iso else math.nan
                            for c, ch in comparison.channels.items()}
+    point.verdicts = {c: ch.verdict for c, ch in comparison.channels.items()}
     return point
 
 
@@ -241,7 +256,7 @@ def convergence_study(scn: Scenario, engine: str, ladder=None, reference: Refere
         reference_engine=reference.engine, reference_settings=jsonable(reference.settings),
         reference_version=reference.version,
         reference_wall_s=reference.wall_time_s, reference_peaks=reference.peaks,
-        wall_time_s=time.perf_counter() - start)
+        wall_time_s=time.perf_counter() - start, requirement=requirements(scn.acceptance))
 
 
 def pareto_front(points: Sequence[LadderPoint], measure: Callable[[LadderPoint], float]) -> list[LadderPoint]:

@@ -33,7 +33,8 @@ the main body's, a quasi-static beam in the paper's window (not a similar proble
 paper's, but every engine must run it at its defaults within the default limits).
 
 Verdicts per engine and case, at the engine's defaults (no per-case settings): ``pass`` / ``fail`` (the three peaks
-within the engine's own ``TOLERANCES`` against the reference of its kinematics, ``crossval.compare``), ``refused``
+within the engine's own claimed accuracy, its ``TOLERANCES``, against the reference of its kinematics:
+``crossval.compare``'s ``claim_held``, not the user's requirement), ``refused``
 (a SettingsError: one line naming the setting and the fix), ``failed`` (the engine ran and failed), ``unsupported``
 (a feature the engine does not model). The references themselves (``fem``, ``fem-nl``) are judged at their
 defaults against their converged settings (``converged_settings``) within :data:`REFERENCE_TOLERANCE`.  Each row
@@ -261,9 +262,9 @@ def _judge(name: str, label: str, reference_name: str, reference: TimeHistory, r
 
     pair = compare(reference, result, tolerances, channels=COMPARED, full=False)
     errors = {c: pair.channels[c].peak_error for c in COMPARED if c in pair.channels}
-    allowed = {c: pair.channels[c].tolerance.rel for c in COMPARED if c in pair.channels}
+    allowed = {c: pair.channels[c].claim.rel for c in COMPARED if c in pair.channels}  # the engine's own claim
     failing = [f"{c} {100 * errors[c]:.3g} % > {100 * allowed[c]:.3g} %" for c in errors
-               if not pair.channels[c].passed]
+               if not pair.channels[c].claim_held]
     settings = {k: v for k, v in result.settings.items() if k.endswith("_used")}
     return ScaleRow(name, label, "fail" if failing else "pass", reference_name, errors, allowed, wall,
                     "; ".join(failing), jsonable(settings))
