@@ -1,7 +1,7 @@
 """Every engine against the reference of its own beam kinematics on every shipped scenario, at its defaults,
 holds its claimed accuracy (the report's "claim held"; the numbers and their reasons are the engine's
-``TOLERANCES``, or a scenario's override); and the protocol every engine declares. The verdict at the user's
-requirement is not what this checks.
+``TOLERANCES``), except where a claim is known broken (:data:`KNOWN_BROKEN`, measured, and the report shows it);
+and the protocol every engine declares. The verdict at the user's requirement is not what this checks.
 
 A geometrically nonlinear simulator is judged against ``fem-nl``, a linear method against ``fem``: on the
 large-deflection scenarios the two references differ by the linear theory's model-form error (0.2-0.8 %), which
@@ -19,6 +19,14 @@ from crossval.result import CHANNELS, COMPARED
 from conftest import default_run
 
 ENGINES = [n for n in engines.names() if not engines.get(n).CAPABILITIES.reference]
+
+#: (engine, scenario) -> channels whose claim is broken at the defaults, measured (the scenario files' comments):
+#: until issue 23 those scenarios widened the claim to the measurement x 1.25; now the report says "claim broken"
+KNOWN_BROKEN = {
+    ("ifdm", "tabulated_cushion"): {"tip_rel_disp", "tip_rel_acc", "root_stress"},  # 2.47 / 6.85 / 2.48 %
+    ("mujoco-flex", "tabulated_cushion"): {"tip_rel_acc"},  # 2.03 %, claim 1 %
+    ("mujoco-flex", "physical_drop"): {"tip_rel_acc"},  # +9.0 % at the second impact, claim 1 %
+}
 
 
 def _available(name):
@@ -38,9 +46,11 @@ def test_engine_holds_its_claims_against_its_reference(engine_name, scenario_nam
     except UnsupportedScenario as exc:
         pytest.skip(f"not supported: {exc}")
     pair = compare(default_run(reference, scenario_name), result, scn.tolerances, channels=COMPARED)
+    known = KNOWN_BROKEN.get((engine_name, scenario_name), set())
     failing = {c: f"{100 * v.peak_error:.3f} % > {100 * v.claim.rel:.2f} %" for c, v in pair.channels.items()
-               if not v.claim_held}
+               if not v.claim_held and c not in known}
     assert not failing, f"{engine_name} vs {reference} on {scenario_name}: {failing}"
+    assert set(pair.broken_claims) >= known, f"now held, drop them from KNOWN_BROKEN: {known - set(pair.broken_claims)}"
 
 
 @pytest.mark.parametrize("engine_name", engines.names())
