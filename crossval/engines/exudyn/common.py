@@ -97,6 +97,11 @@ class ExudynBase(Engine):
         super().validate(scenario, settings)  # the run plan against the step / memory limits
 
     STEP_SETTING = "step"
+    #: Newton's relative criterion (the residual over the step's first one), or None for Exudyn's own (1e-8). Newton
+    #: stops on whichever of it and the absolute ``newton_tolerance`` is met first; the first residual is the whole
+    #: system's, so an engine whose beam equations carry forces far below the main body's (``exudyn-gebeam``'s
+    #: rotation coordinates) sets 0: the absolute tolerance alone, scaled to the scenario's forces, then decides
+    NEWTON_RELATIVE_TOLERANCE: float | None = None
 
     def time_step(self, scenario: Scenario, settings: dict) -> float:
         """The requested step [s] (``step``, or :func:`auto_step` for ``"auto"``), before rounding to whole steps."""
@@ -120,7 +125,7 @@ class ExudynBase(Engine):
         scale = tolerance_scale(scenario) if scenario is not None else 1.0
         # the failure message quotes the tolerance Newton was held to (the scaled one), not the setting
         used = {**settings, "newton_tolerance": settings["newton_tolerance"] * scale}
-        simulation = simulation_settings(used, duration, n_steps)
+        simulation = simulation_settings(used, duration, n_steps, self.NEWTON_RELATIVE_TOLERANCE)
         solver_type = getattr(exudyn.DynamicSolverType, SOLVERS[settings["solver"]])
         with quiet() as log:
             try:
@@ -215,8 +220,9 @@ def check_curve_range(scenario: Scenario, main_disp) -> None:
         cushion.force(deepest)  # raises CushionRangeError naming the compression
 
 
-def simulation_settings(settings: dict, duration: float, n_steps: int):
-    """Fixed-step implicit integration, sensors at every step into memory, no files, no console."""
+def simulation_settings(settings: dict, duration: float, n_steps: int, relative_tolerance: float | None = None):
+    """Fixed-step implicit integration, sensors at every step into memory, no files, no console; Newton's relative
+    criterion ``relative_tolerance`` (None: Exudyn's default)."""
     simulation = exudyn.SimulationSettings()
     integration = simulation.timeIntegration
     integration.endTime = duration
@@ -224,6 +230,8 @@ def simulation_settings(settings: dict, duration: float, n_steps: int):
     integration.verboseMode = 0
     integration.adaptiveStep = False  # a failing Newton must fail, not shrink the step behind our back
     integration.newton.absoluteTolerance = settings["newton_tolerance"]  # default 1e-10 stalls on EA round-off
+    if relative_tolerance is not None:
+        integration.newton.relativeTolerance = relative_tolerance
     integration.generalizedAlpha.spectralRadius = settings["spectral_radius"]
     simulation.solution.file.write = False
     simulation.solution.sensors.writePeriod = duration / n_steps  # the default keeps a handful of samples

@@ -39,6 +39,35 @@ elements).  The stiff shear costs one thing: a Newton residual floor from round-
 displacement (1.0e-6 N at 0.03 m, 1.2e-5 N at 0.26 m in ``physical_drop``'s flight), hence ``newton_tolerance``
 1e-4 N (it moves no peak by more than 4e-6 relative against 3e-7).
 
+Newton.  Exudyn stops Newton when the residual is below the absolute tolerance *or* below 1e-8 of the step's
+first residual; that first residual is the whole system's, dominated by the main body's equation, and the beam's
+rotation coordinates carry forces ~1e-10 of it (their inertia is the 1e-4 floor of ``rho I``).  Under one-way
+coupling the main body and cushion are 1e4 times heavier (``ONE_WAY_MASS_FACTOR``), the relative criterion is met
+while the beam's equations are not, and the unconverged beam rings at 60-350 kHz in ``tip_rel_acc`` -- more so the
+smaller the step.  Measured on the held-out product "linear bilateral cushion, steel rod, one-way"
+(``tests/test_held_out.py``; fem-nl converged to 0.008 %), 8 elements: tip_rel_acc +0.25 / +0.62 / +2.0 / +2.4 /
++4.3 % at 8 / 4 / 2 / 1 / 0.5 us, the default (4.08 us) +0.41 %; the same product with a 20 kg body +7.6 %, without
+its tip mass +60 %; tightening ``newton_tolerance`` changes nothing.  So the engine sets
+``NEWTON_RELATIVE_TOLERANCE = 0``: the absolute tolerance alone, already scaled to the scenario's forces
+(``common.tolerance_scale``), decides.  The held-out product is then +0.0015 % at the default step (+0.12 / +0.20 /
+-0.07 / +0.04 % at 8 / 5 / 4 / 2 us: mode 3's phase, below), the 20 kg one +0.075 %, the one without tip mass
++0.07 %; every two-way shipped drop is unchanged bit for bit (Newton met the absolute tolerance there first) and
+``shock_half_sine`` (one-way by the same factor) moves tip_rel_acc from -0.016 to -0.035 % (its modal estimate below:
+-0.023 %), at the same cost.
+
+Mode content of the tip acceleration peak.  The step and mesh errors of ``tip_rel_acc`` are the phase drift of
+modes 2, 3, ... over the window: the linear modal response of the beam to the main body's motion, with each mode's
+frequency shifted by generalized-alpha's period error ``(omega h)^2 / 12`` and the elements' own error, reproduces
+the measured errors above to ~0.02 %.  On the shipped drops modes 2 and 3 carry <= 0.9 % and <= 0.09 % of that peak
+(tip_mass_10g); on a linear cushion (e = 0) the peak is mostly the free vibration excited by the contact's jerk and
+they carry 1.7 % and 0.2 % (the held-out steel rod), 3.3 % and 0.43 % with a 2 g tip mass on a 60 mm rod.  Mode 3
+then drifts by a good part of a cycle over the window at the defaults (its 8-element frequency error is +0.11 %,
+the step's period error 2e-3 at 4 us), so up to its share is the engine's error there: on the steel rod
+-0.07 .. +0.20 % with the step (above), 0.23 % two-way; on the 2 g product (tip mass ratio 0.34, outside
+``VALIDATED``) 0.39 % at the defaults against fem at 64 elements, and 0.02-0.39 % with 12-24 elements and 0.7-2
+us without converging (its modes 3-6 stay out of phase with fem's: the stiff shear's residual 1/100 of the
+Timoshenko correction, -0.02 % on f3, -0.04 % on f5, drifts them too).  See docs/physics.md.
+
 Channels.  ``main_disp``/``main_acc`` are the root node's y and its acceleration; ``tip_rel_disp``/``tip_rel_acc``
 tip minus root (a float64 difference of two ~500 m/s^2 accelerations: ~1e-13 m/s^2 of rounding).  ``root_stress =
 M_root r / I`` with ``M_root`` the Lagrange multiplier of the clamp's theta constraint (``stress_method =
@@ -217,6 +246,9 @@ class ExudynGebeamEngine(ExudynBase):
     }
     CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="exudyn")
     BENCH_TARGET_S = 0.5
+    #: Newton is held to the absolute ``newton_tolerance`` alone (module docstring, "Newton"): Exudyn's relative
+    #: criterion, 1e-8 of the step's first residual, is met on the main body's equation while the beam's are not
+    NEWTON_RELATIVE_TOLERANCE = 0.0
 
     def cost(self, scenario: Scenario, settings: dict) -> float:
         nodes = settings["n_elements"] * (ELEMENT_ORDERS[settings["element"]] - 1) + 1
