@@ -391,6 +391,44 @@ def test_newton_failure_raises_engine_failure(baseline):
         fem_nl.solve_fem_nl(baseline, 4, 1e-5, max_iterations=1)
 
 
+@pytest.mark.parametrize("name", ["damped_drop", "large_deflection"])
+def test_newton_terminates_at_round_off_below_any_tolerance(name):
+    """rtol = 0 is met by no arithmetic: each step's Newton stops at its correction's own rounding level, measured
+    as it goes, instead of failing (with the fixed relative test rtol = 1e-16 failed at the first steps of both).
+    The damped drop has every load path: beam damping, a viscous unilateral cushion, a lift-off. First 10 ms, 8
+    elements: peaks equal those at rtol = 1e-13 within 1e-8 (measured 3.2e-14 and 1.5e-9: 1e-13 per step adds
+    up over the steps)."""
+    scn = scenario.load(name, {"drop.duration": 0.01})
+    dt = fem_nl.auto_time_step(scn)
+    exact = fem_nl.solve_fem_nl(scn, 8, dt, rtol=0.0)
+    tight = fem_nl.solve_fem_nl(scn, 8, dt, rtol=1e-13)
+    np.testing.assert_allclose(_peaks(exact), _peaks(tight), rtol=1e-8)
+
+
+def test_damped_large_deflection_converges():
+    """Beam damping at large deflection (0.5 kg tip, zeta = 5 %, first 20 ms, 8 elements): Newton on the load,
+    whose iterate carries its own damping rates, converges (measured 1.35 evaluations per step), where iterating
+    q with the last iterate's rates stalled at t = 15.6 ms (25 iterations). Its peaks at dt and dt / 2 agree
+    within 1e-5 (measured 3.9e-6: the step's second-order error)."""
+    scn = scenario.load("hao_chen_2015", {**HEAVY_TIP, "beam.damping_ratio": 0.05, "drop.duration": 0.02})
+    dt = fem_nl.auto_time_step(scn)
+    stats = {}
+    coarse = fem_nl.solve_fem_nl(scn, 8, dt, stats=stats)
+    fine = fem_nl.solve_fem_nl(scn, 8, dt / 2)
+    np.testing.assert_allclose(_peaks(coarse), _peaks(fine), rtol=1e-5)
+    assert stats["evaluations"] < 2 * stats["steps"], stats
+
+
+@pytest.mark.parametrize("axial", [100.0, 1e8])
+def test_static_newton_terminates_at_round_off(axial):
+    """The static solve with rtol = 0 stops at the correction's rounding level (measured by moving the state an
+    ulp) instead of failing; it is the rtol = 1e-12 solution to round-off (measured <= 4e-16)."""
+    exact = fem_nl.static_tip_load(1.0, 1.0, axial, 16, 5.0, rtol=0.0)
+    tight = fem_nl.static_tip_load(1.0, 1.0, axial, 16, 5.0)
+    for key in ("tip_x", "tip_y", "tip_rotation", "root_moment"):
+        assert exact[key] == pytest.approx(tight[key], rel=1e-14), key
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name, overrides", [(n, {}) for n in scenario.list_scenarios()]
                          + [("hao_chen_2015", HEAVY_TIP), ("hao_chen_2015", ALUMINIUM),

@@ -57,16 +57,31 @@ tip: pre-asymptotic as the static rod of its EA L^2 / EI = 4.4e3 is, 3.1 / 3.5 /
 Accelerations are the step map's (``pi - omega^2 eta`` for resolved modes, ``pi_c - omega^2 zeta`` for the
 others): tip_rel_acc is computed directly, not as a difference of absolute accelerations.
 
-Newton (unknown q_{k+1}): modified Newton on ``q - q_pred - C p(q) = 0``, Jacobian
-``I + C (k_cushion e0 e0^T + K_T(u) - K0)`` inverted once and refreshed when an iteration contracts by less
+Newton.  The unknown is the new step's load p (q = q_pred + C p and the carried rates v = v_pred + C_v p follow
+it): modified Newton on ``L(p) - p = 0``, Jacobian ``I - dL/dp``, on the beam rows ``(K0 - K_T(u)) (C + beta
+C_v)``, on the cushion's ``-k_cushion C[0]`` (zero while a unilateral cushion does not push; a viscous one also
+follows the beam's load through its rate), inverted once and refreshed when an iteration contracts by less
 than 0.5 (0.1 refreshed 4x as often for more work: 0.5 kg tip 2500 vs 557 refreshes), guess from the load
-extrapolated quadratically.  Converged when the correction, scaled per group (y1; beam positions over L and
-slopes), is below ``rtol`` times the group's state plus its change over the step: a relative test, capped at
-``MAX_NEWTON_ITERATIONS`` (then EngineFailure with the time and the residual).  ``rtol`` = min(1e-10,
-1e-6 / steps): the per-step errors add up, 1e-10 at the 97 000 steps of 32 elements and dt / 8 moved the
-aluminium tip_rel_acc peak by 3.8e-5, the budget holds it to 3e-6; at the defaults (~1e4 steps, 1e-10, one
-force evaluation per step at small deflection) the peaks are within 1.2e-6 of rtol = 1e-13, which costs twice
-the evaluations (as the budget does on the 0.8 s physical drop: 2 evaluations per step).
+extrapolated quadratically.  Without beam damping the iterates are those of Newton on q (``C J_p^-1 = J_q^-1
+C``).  With it, iterating q with the rates of the last iterate's load stalled (not converged in 25 iterations)
+on the damped large-deflection drops tried (aluminium with zeta = 5 % and a viscous unilateral cushion, 0.5 kg
+tip with zeta = 5 %) at the default step and at 10-100 x it; the load iterate carries its own rates and the
+damping's ``beta (K0 - K_T) C_v`` is in the Jacobian, and they converge.  Converged when the correction of q,
+scaled per group (y1; beam positions over L and slopes), is below ``rtol`` times the group's state plus its
+change over the step, or, once the iteration stops contracting, within ``ROUNDOFF_MARGIN`` of its own rounding
+level, measured then (one more evaluation): the change of the correction when the load moves by its rounding
+level ``eps (|K0| |u| + beta |K0| |u_t|)`` (the beam load is a difference of large terms).  So the test is
+reached under any summation order and any ``rtol``: with ``rtol`` = 0 every scenario tried converges (5-8
+evaluations per step, peaks within 6e-9 of ``rtol`` = 1e-13), where the fixed test failed at 1e-16 on each of
+them (the damped drop stalled at 5.8e-15).  Safeguards: a trial that does not reduce the correction, or whose
+load is not finite, is retried from its base with a fresh Jacobian, then halved along that direction down to
+``MIN_STEP_LENGTH``.  EngineFailure only then (a fresh Jacobian's direction that reduces nothing: the Jacobian
+is singular there, no solution near the predictor), for a non-finite load at the predictor, or after
+``MAX_NEWTON_ITERATIONS`` (each iteration halves the correction, refreshes the Jacobian or backtracks).
+``rtol`` = min(1e-10, 1e-6 / steps): the per-step errors add up, 1e-10 at the 97 000 steps of 32 elements and
+dt / 8 moved the aluminium tip_rel_acc peak by 3.8e-5, the budget holds it to 3e-6; at the defaults (~1e4
+steps, 1e-10, one force evaluation per step at small deflection) the peaks are within 1.2e-6 of rtol = 1e-13,
+which costs twice the evaluations (as the budget does on the 0.8 s physical drop: 2 evaluations per step).
 
 Root stress.  The reaction of the clamped ``y'(0)``: ``lambda = (M a_abs + f - g M E)`` at that row (f: internal
 and damping forces; a_abs = relative accelerations + y1_tt E), the generalised force conjugate to the held
@@ -156,9 +171,15 @@ RESOLVED_PHASE = math.pi
 #: NEWTON_BUDGET / steps (the per-step errors add up over a run: see the docstring), and the iteration cap
 NEWTON_RTOL = 1e-10
 NEWTON_BUDGET = 1e-6
-MAX_NEWTON_ITERATIONS = 25
+MAX_NEWTON_ITERATIONS = 50
 #: a frozen Jacobian is refreshed when one iteration shrinks the correction by less than this factor
 JACOBIAN_CONTRACTION = 0.5
+#: a correction within this factor of its own rounding-error level (measured: the change of the correction when
+#: the state, or the load, moves by its rounding level) is converged, whatever the tolerance: the test is reachable
+#: under round-off
+ROUNDOFF_MARGIN = 8.0
+#: backtracking along a fresh Newton direction halves the step down to this before it declares no solution
+MIN_STEP_LENGTH = 2.0**-10
 #: defaults (measured, see the docstring): elements, and steps per first beam period / main-body period
 DEFAULT_ELEMENTS = 16
 STEPS_PER_BEAM_PERIOD = 1000
@@ -454,34 +475,75 @@ def static_tip_load(length: float, bending_stiffness: float, axial_stiffness: fl
 
     ``load`` acts along +y (the drop direction).  Returns the tip displacements ``tip_x`` (along the axis,
     negative when the beam bends), ``tip_y``, the tip rotation ``tip_rotation`` [rad], the root moment
-    ``root_moment`` from the clamp reaction (fem's sign: ``-P x_tip``), the nodal displacements ``u`` and
-    the Newton iterations.  A load increment whose Newton stalls is halved (up to 12 times).
+    ``root_moment`` from the clamp reaction (fem's sign: ``-P x_tip``), the root stretch ``root_stretch``
+    (``x'(0)``, free), the nodal displacements ``u`` and the Newton iterations.
+
+    Each load level is solved by Newton with the tangent of every iterate, whole steps (a line search on the
+    potential energy stalls here: a transverse step stretches the stiff axis first, which the next step undoes).
+    The level is converged when the correction is below ``rtol`` of the state or, once Newton stops contracting,
+    within ``ROUNDOFF_MARGIN`` of its own rounding level (measured by moving the state an ulp), which any
+    arithmetic reaches.  A level Newton cannot reach (a singular or non-finite tangent, ``max_iterations``) is
+    approached in halved load increments, the safeguard of the continuation; only an increment of 2^-12 of
+    ``1 / load_steps`` that still fails is an EngineFailure: the equilibrium path has no regular continuation there
+    (a limit point), which the dead tip load on this rod (energy bounded below, positive EI and EA) does not have.
     """
     rod = Rod(length, bending_stiffness, axial_stiffness, n_elements, axial_points=axial_points)
     u = np.zeros(rod.n_dofs)
     free = rod.free
     tip_y = rod.n_dofs - 3
+    eps, tiny = np.finfo(float).eps, np.finfo(float).tiny
+    flip = np.where(np.arange(rod.n_dofs) % 2 == 0, 1.0, -1.0)
     total = 0
+
+    def residual(v: np.ndarray, force: float) -> np.ndarray:
+        r = rod.force(v)
+        r[tip_y] -= force
+        return r[free]
+
+    def scaled(delta: np.ndarray) -> float:
+        full = np.zeros(rod.n_dofs)
+        full[free] = delta
+        return _scaled_max(full, length)
+
+    def newton(v: np.ndarray, force: float) -> np.ndarray | None:
+        nonlocal total
+        r = residual(v, force)
+        last = math.inf
+        for _ in range(max_iterations):
+            total += 1
+            try:
+                factors = linalg.lu_factor(rod.tangent(v)[np.ix_(free, free)])
+            except (ValueError, np.linalg.LinAlgError):
+                return None  # a tangent that is not finite
+            delta = -linalg.lu_solve(factors, r)
+            err = scaled(delta)
+            if not math.isfinite(err):
+                return None  # a singular tangent
+            if err <= rtol * max(_scaled_max(v, length), tiny):
+                v[free] += delta
+                return v
+            if err > JACOBIAN_CONTRACTION * last:  # Newton stopped contracting: rounding noise, or far out
+                moved = v * (1.0 + eps * flip)  # the correction's rounding level: an ulp's move re-rounds it all
+                floor = max(scaled(linalg.lu_solve(factors, residual(moved, force) - r)), eps)
+                if err <= ROUNDOFF_MARGIN * floor:
+                    return v  # converged: the correction is rounding noise
+            last = err
+            v[free] += delta
+            r = residual(v, force)
+        return None
+
     level, target_step = 0.0, 1.0 / load_steps
     step = target_step
     while level < 1.0:
-        trial = min(1.0, level + step)
-        v = u.copy()
-        for it in range(max_iterations):
-            residual = rod.force(v)
-            residual[tip_y] -= trial * load
-            correction = np.zeros(rod.n_dofs)
-            correction[free] = np.linalg.solve(rod.tangent(v)[np.ix_(free, free)], -residual[free])
-            v += correction
-            total += 1
-            if _scaled_max(correction, length) <= rtol * max(_scaled_max(v, length), np.finfo(float).tiny):
-                break
-        else:
+        trial_level = min(1.0, level + step)
+        solved = newton(u.copy(), trial_level * load)
+        if solved is None:
             step /= 2
             if step < target_step / 2**12:
-                raise EngineFailure(f"fem-nl static: Newton did not converge at load factor {trial:.3g}")
+                raise EngineFailure(f"fem-nl static: no equilibrium reached at load factor {trial_level:.3g}: "
+                                    f"Newton fails from the last equilibrium even 2^-12 of a load step away")
             continue
-        u, level, step = v, trial, min(target_step, 2 * step)
+        u, level, step = solved, trial_level, min(target_step, 2 * step)
     reaction = rod.force(u)[_ROOT_SLOPE_Y]
     tip = u[-4:]
     return {
@@ -705,21 +767,35 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
             p[0] = -(max(force, 0.0) if unilateral else force)
         return p
 
-    def cushion_stiffness(y1: float) -> float:
-        if drive is not None or (unilateral and y1 <= 0.0):
+    def cushion_stiffness(y1: float, pushing: bool) -> float:
+        if drive is not None or (unilateral and (y1 <= 0.0 or not pushing)):
             return 0.0
         if cubic:
             return (k_lin + 3.0 * k_cub * y1 * y1) / softening
         return float(law.elastic_stiffness(y1)) / softening
 
-    def jacobian_inverse(q: np.ndarray) -> np.ndarray:
-        # d(q - q_pred - gain p(q))/dq = I + gain (k_cushion e0 e0^T + K_T(u) - K0); the damping terms are left
-        # out (modified Newton: they only change the contraction rate)
+    def jacobian_inverse(q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # Newton's unknown is the new step's load p (q = q_pred + gain p and the carried rates v = v_pred +
+        # carried_gain p follow it): residual L(p) - p, Jacobian I - dL/dp at the load p of the state q. The beam:
+        # L = K0 u - f(u) + beta (K0 - G(u)) v, dL/dp = (K0 - K_T) (gain + beta carried_gain) (the damping's
+        # G(u), the tangent without its stress terms, taken as K_T); the cushion: -k gain[0] (none for a
+        # unilateral cushion that does not push), a viscous one also -c / (1 + c dv/dF) y1_rate_load times the
+        # beam rows. Returns J^-1 and gain J^-1 (the correction of q).
         u_full[free] = q[1:]
-        jac = np.eye(m)
-        jac[:, 0] += gain[:, 0] * cushion_stiffness(float(q[0]))
-        jac[:, 1:] += gain[:, 1:] @ (rod.tangent(u_full)[np.ix_(free, free)] - k0_free)
-        return np.linalg.inv(jac)
+        slope = np.zeros((m, m))
+        geometric = rod.tangent(u_full)[np.ix_(free, free)] - k0_free
+        slope[1:] = -geometric @ (gain[1:] + beta * carried_gain[1:]) if beta else -geometric @ gain[1:]
+        pushing = drive is None and p[0] < 0.0
+        slope[0] = -cushion_stiffness(float(q[0]), pushing) * gain[0]
+        if viscous and drive is None and (pushing or not unilateral):
+            slope[0] -= (viscous / softening) * (y1_rate_load @ slope[1:])
+        inverse = np.linalg.inv(np.eye(m) - slope)
+        return inverse, gain @ inverse
+
+    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # the state q of the load iterate p and the load there (the beam's damping at the rates of p itself)
+        q = q_pred + gain @ p
+        return q, (load_general(q, pred[3 * m:], p, p_now) if general else load(q))
 
     # history of the step map's state [zeta, zeta_dot, p] and of the coordinates
     states = np.empty((n_steps + 1, 3 * m))
@@ -741,45 +817,100 @@ def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,
     else:
         states[0, 2 * m:] = load(q)
     p_now = p_prev = p_prev2 = states[0, 2 * m:]
-    jinv = jacobian_inverse(q)
+    pred, q_pred = np.zeros(4 * m), np.zeros(m)  # read by evaluate and jacobian_inverse; set per step below
+    jinv, gj = jacobian_inverse(q, p_now)
     inv_scale = np.empty(m)
+    eps = np.finfo(float).eps
+    flip = np.where(np.arange(m) % 2 == 0, 1.0, -1.0)
+    abs_k0 = np.abs(k0_free)
     n_eval = n_refresh = 0
+
+    def roundoff_level(p: np.ndarray, q: np.ndarray, residual: np.ndarray) -> float:
+        # the scaled correction's rounding-error level at p, measured: the load's beam part K0 u - f(u, u_t) is
+        # a difference of large terms, rounded at eps (|K0| |u| + beta |K0| |u_t|); moving p by that re-rounds
+        # every operation of the load, the products and the sums (as another kernel's summation order would) and
+        # moves the correction by its own rounding level
+        nonlocal n_eval
+        level = np.empty(m)
+        level[0] = abs(p[0])
+        v = np.abs(pred[3 * m + 1:] + carried_gain[1:] @ p) if beta else 0.0
+        level[1:] = abs_k0 @ (np.abs(q[1:]) + beta * v)
+        p2 = p + eps * flip * level
+        q2, load2 = evaluate(p2)
+        n_eval += 1
+        change = gj @ ((load2 - p2) - residual)
+        return max(float((np.abs(change) * inv_scale).max()), eps)
+
     for k in range(1, n_steps + 1):
         pred = transition @ states[k - 1]
         pred += constant
         q_pred = pred[:m]
         q_old = q
         p = 3.0 * (p_now - p_prev) + p_prev2  # guess: the load extrapolated quadratically
-        q = q_pred + gain @ p
-        last = math.inf
+        # the base iterate, its residual and load correction; a trial is p = base + t correction
+        base = base_residual = base_delta = base_q = base_load = None
+        base_err, fresh, t, floor = math.inf, False, 1.0, None
         for it in range(max_iterations):
-            p = load_general(q, pred[3 * m:], p, p_now) if general else load(q)
+            q, load_p = evaluate(p)
             n_eval += 1
-            q_new = q_pred + gain @ p
-            delta = jinv @ (q_new - q)
+            residual = load_p - p
+            dq = gj @ residual  # Newton's correction of q
             if it == 0:  # Newton's reference: the state plus its change over the step, per group, scaled
+                q_new = q + gain @ residual
                 ref = (np.abs(q_new) + np.abs(q_new - q_old)) * weights
                 inv_scale[0] = weights[0] / (ref[0] + tiny)
                 inv_scale[1:] = weights[1:] / (ref[1:].max() + tiny)
-            err = float((np.abs(delta) * inv_scale).max())
+            err = float((np.abs(dq) * inv_scale).max())
             if err <= rtol:
                 break
-            if not math.isfinite(err):
-                raise EngineFailure(f"fem-nl: Newton diverged at t = {k * h:.6g} s")
-            if err > JACOBIAN_CONTRACTION * last:  # modified Newton slowed down: refresh the Jacobian
-                jinv = jacobian_inverse(q)
-                n_refresh += 1
-                delta = jinv @ (q_new - q)
-            last = err
-            q = q + delta
+            if not err <= JACOBIAN_CONTRACTION * base_err:  # slow, growing or not finite
+                finite = math.isfinite(err)
+                if finite:
+                    floor = roundoff_level(p, q, residual) if floor is None else floor
+                    if err <= ROUNDOFF_MARGIN * floor:
+                        break  # the correction is rounding noise: converged
+                if finite and err < base_err:  # modified Newton slowed down: refresh the Jacobian here
+                    jinv, gj = jacobian_inverse(q, load_p)
+                    n_refresh += 1
+                    fresh = True
+                    err = float((np.abs(gj @ residual) * inv_scale).max())
+                elif base is None:
+                    raise EngineFailure(f"fem-nl: Newton diverged at t = {k * h:.6g} s (the predicted state has "
+                                        f"a non-finite load)")
+                else:  # no decrease: retry the base's step with a fresh Jacobian, then backtrack along it
+                    if not fresh:
+                        jinv, gj = jacobian_inverse(base_q, base_load)
+                        n_refresh += 1
+                        fresh, t = True, 1.0
+                        base_delta = jinv @ base_residual
+                        base_err = float((np.abs(gj @ base_residual) * inv_scale).max())
+                        if base_err <= max(rtol, ROUNDOFF_MARGIN * (floor or 0.0)):
+                            q, load_p = base_q, base_load  # the base is converged under the fresh Jacobian
+                            break
+                    else:
+                        t /= 2.0
+                        if t < MIN_STEP_LENGTH:
+                            raise EngineFailure(
+                                f"fem-nl: the step equations have no solution near t = {k * h:.6g} s: along "
+                                f"Newton's direction from a fresh Jacobian no step down to {MIN_STEP_LENGTH:.0e} "
+                                f"reduces the scaled correction {base_err:.1e} (round-off {floor or 0.0:.1e}): "
+                                f"the Jacobian is singular there or the step too large for the nonlinearity")
+                    p = base + t * base_delta
+                    continue
+            else:
+                fresh = False  # the Jacobian is now an older iterate's
+            base, base_residual, base_q, base_load, base_err, t = p, residual, q, load_p, err, 1.0
+            base_delta = jinv @ residual
+            p = p + base_delta
         else:
             raise EngineFailure(f"fem-nl: Newton did not converge at t = {k * h:.6g} s (scaled correction "
                                 f"{err:.1e} > {rtol:.0e} after {max_iterations} iterations)")
-        # accept the step map's state for p(q): consistent with q_new to within the tolerance
+        # accept the step map's state for the load at the last iterate: consistent with it to the tolerance
+        p = load_p
         state = states[k]
         np.add(pred[m:3 * m], update @ p, out=state[:2 * m])
         state[2 * m:] = p
-        q = q_hist[k] = q_new
+        q = q_hist[k] = q_new if it == 0 else q_pred + gain @ p
         p_prev2, p_prev, p_now = p_prev, p_now, state[2 * m:]
     if stats is not None:
         stats.update(steps=n_steps, evaluations=n_eval, refreshes=n_refresh, unresolved=step.n_unresolved)
