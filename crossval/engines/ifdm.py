@@ -1,17 +1,38 @@
 """``ifdm``: the paper's implicit finite-difference beam with an RK4 main body (``crossval/reference/ifdm.py``).
 
 The fully implicit scheme damps the beam's vibration numerically at first order in dt. ``dt = "auto"`` holds
-that damping rate fixed (:func:`ifdm_time_step`): at the baseline that is 5e-6 s, where the ``tip_rel_acc``
+that damping rate fixed (:func:`rate_time_step`): at the baseline that is 5e-6 s, where the ``tip_rel_acc``
 peak is ~1.6 % low (~4 % at 10 g) and the other two peaks within 0.2 %, inside the paper's own FEM-vs-IFDM
 agreement; ``n_segments = 40, dt = 5e-7`` brings all three within 0.25 % (``tests/test_ifdm.py``).
+
+The damping is the scheme's, not the step rule's: mode ``n`` decays as under stiffness-proportional damping with
+``beta = dt`` (``zeta_n = omega_n dt / 2``), and fem with that damping reproduces ifdm's peaks (held-out
+"linear bilateral cushion, steel rod, one-way", ``tests/test_held_out.py``: tip_rel_acc 6.28 / 5.23 / 3.81 /
+2.28 % low at 5 / 2.64 / 1.32 / 0.66 us against ifdm's 6.32 / 5.12 / 3.78 / 2.25 %). What a rate per unit of
+impact time misses is how long the vibration behind a peak is exposed to it: on the shipped (stiffening) cushions
+that vibration is excited late in the impact, on a linear one (``e = 0``) by the contact's jerk at t = 0, and the
+peak is then mostly that free vibration (98.6 % mode 1, 1.7 % mode 2 on that product, against <= 0.9 % mode 2 on
+the shipped drops). At the rate rule's 2.64 us it lost 5.12 % (claim 4.31 %): 3.8 % from mode 1's decay over the
+window (a step matter) and 1.4 % from modes 2+, which any affordable step damps out (the method's own: 1.3 %
+still at 1.32 us). So :func:`ifdm_time_step` estimates each compared peak's loss from the beam's exact modes driven
+by the main body's motion, with and without ``beta = dt`` (:func:`damping_loss`; 5.23 vs 5.12 % there,
+tabulated_cushion 2.55 / 8.49 / 2.39 % vs 2.47 / 6.85 / 2.48 %), and shrinks the step where an estimate exceeds the largest
+on the shipped drops (:data:`DAMPING_LOSS_LIMITS`): every shipped drop but tabulated_cushion keeps its step bit for
+bit; the steel rod gets 1.12 us and is 3.37 % low; tabulated_cushion gets 0.86 us (from 5 us, 8.7x the wall time:
+its curve cushion is evaluated four times per RK4 step) and its claims, broken at 5 us (2.47 / 6.85 / 2.48 %), hold
+(0.37 / 0.15 / 0.46 %).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 
 from ..errors import SettingsError
 from ..metrics import Tolerance
+import numpy as np
+
 from ..reference import modes as modal
 from .base import Capabilities, Engine, RunPlan, Setting
 from .fem import STEPS_PER_PULSE, check_mesh, history
@@ -39,7 +60,21 @@ _MEASURED = {"tip_rel_disp": (0.0050, "large_deflection"), "tip_rel_acc": (0.034
 TOLERANCE_MARGIN = 1.25
 
 
-def ifdm_time_step(scenario) -> float:
+#: the largest estimated loss of each compared peak to the scheme's numerical damping (:func:`damping_loss`) at the
+#: rate rule's step (:func:`rate_time_step`) over the shipped drops on which the claims were measured, widened by
+#: 1 %: tip_rel_acc cushion_e_1000 0.06 % .. hao_chen_2015 1.93 %, shock_half_sine 2.53 %, tip_mass_10g 3.36 %;
+#: tip_rel_disp and root_stress at most 0.48 % and 0.38 % (shock_half_sine); tabulated_cushion (8.5 / 2.6 / 2.4 %,
+#: its claims known broken) is not among them. While every estimate is within its limit the rate rule's step is
+#: kept (bit for bit); else the step shrinks until they are
+DAMPING_LOSS_LIMITS = {"tip_rel_disp": 0.00485, "tip_rel_acc": 0.0340, "root_stress": 0.00387}
+#: the modes the estimate superposes (a tip acceleration's 6th mode carries < 0.01 % of the peak with a tip mass)
+ESTIMATE_MODES = 6
+#: the shrinking stops at this fraction of the rate rule's step: a loss carried by modes 2, 3, ..., which any
+#: affordable step damps out, does not fall with the step (the ``numerical-damping`` warning then says so)
+MIN_STEP_FRACTION = 1.0 / 16.0
+
+
+def rate_time_step(scenario) -> float:
     """IFDM step for a fixed numerical damping of mode 1 over the impact, bounded by the main-body period.
 
     The rate [1/s] and the bound [s] were measured on the shipped drops, whose impacts last 34-64 ms: they are
@@ -54,6 +89,151 @@ def ifdm_time_step(scenario) -> float:
     # a prescribed pulse has no Runge-Kutta main body: it is resolved as fem resolves it
     main = modal.main_motion_step(scenario, STEPS_PER_MAIN_PERIOD, STEPS_PER_PULSE)
     return min(2 * IFDM_DAMPING_RATE / (unit * omega1**2), IFDM_MAX_STEP * unit, main)
+
+
+def ifdm_time_step(scenario) -> float:
+    """``dt = "auto"``: the rate rule's step (:func:`rate_time_step`), shrunk where the damping it lets through
+    would cost a compared peak more than on the shipped drops (:func:`damping_loss` above
+    :data:`DAMPING_LOSS_LIMITS`), to at most :data:`MIN_STEP_FRACTION` of it.
+
+    A rate per unit of impact time holds the damping accumulated until the peak only where the vibration that makes
+    the peak is excited as on the shipped drops, late in a stiffening cushion's impact. On a linear cushion the
+    contact's jerk ``k0 v0 / m1`` excites it at t = 0, it is exposed to the damping over the whole window, and modes
+    2+ (which any affordable step damps out) carry more of it: the held-out steel rod on ``k0 y`` lost 5.1 % at the
+    rate rule's step against 3.45 % at worst on the shipped drops (module docstring)."""
+    from ..scenario import to_dict
+
+    key = json.dumps(to_dict(scenario), sort_keys=True, default=repr)  # a Scenario is not hashable
+    if key not in _AUTO_STEPS:
+        if len(_AUTO_STEPS) >= 256:
+            _AUTO_STEPS.clear()
+        _AUTO_STEPS[key] = _auto_step(scenario)
+    return _AUTO_STEPS[key]
+
+
+#: scenario content -> automatic step (plan, cost, run and the warnings each ask for it)
+_AUTO_STEPS: dict = {}
+
+
+def _auto_step(scenario) -> float:
+    step = rate_time_step(scenario)
+    motion = base_excitation(scenario)
+
+    def within(dt):
+        loss = damping_loss(scenario, dt, motion)
+        return all(loss[channel] <= limit for channel, limit in DAMPING_LOSS_LIMITS.items())
+
+    if within(step):
+        return step
+    low, high = step * MIN_STEP_FRACTION, step
+    if not within(low):
+        return low
+    for _ in range(14):  # bisection in log(dt): the largest step whose estimates are within the limits, to ~0.02 %
+        middle = math.sqrt(low * high)
+        if within(middle):
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+def base_excitation(scenario) -> tuple:
+    """The main body's acceleration less gravity (what drives the beam relative to it) over the impact, ``(t, a)``
+    on a grid of T1 / 100 at most: the prescribed pulse, or the main body alone on its cushion (carrying the beam
+    rigidly when two-way) by RK4 at T_main / 500, over the window or the first main-body period if shorter (the
+    first impact: a later one depends on the vibration's phase at re-contact, which this does not model)."""
+    from .scaling import first_period, main_period
+
+    window, pulse = scenario.drop.duration, scenario.excitation
+    period = main_period(scenario)
+    horizon = window if period is None else min(window, period)
+    fine = first_period(scenario) / 100.0
+    gravity = scenario.drop.gravity if scenario.drop.gravity_during_impact and not pulse.prescribed else 0.0
+    if pulse.prescribed:
+        count = max(2, math.ceil(horizon / min(fine, pulse.duration / 200.0)))
+        t = np.linspace(0.0, horizon, count + 1)
+        return t, np.where(t <= pulse.duration, -pulse.peak * np.sin(np.pi * t / pulse.duration), 0.0)
+    beam, cushion = scenario.beam, scenario.cushion
+    if not cushion.is_cubic:  # the estimate must not fail: the run itself refuses a curve's end
+        cushion = dataclasses.replace(cushion, extrapolate="linear")
+    mass = scenario.main_body.mass + (0.0 if scenario.one_way else beam.beam_mass + beam.tip_mass)
+    count = max(2, math.ceil(horizon / (period / 500.0)))
+    h = horizon / count
+
+    def rate(y, v):
+        return gravity - float(cushion.force(y, v)) / mass
+
+    y, v = 0.0, scenario.initial_velocity
+    acc = np.empty(count + 1)
+    acc[0] = rate(y, v)
+    for k in range(count):
+        a1 = acc[k]
+        a2 = rate(y + h / 2 * v, v + h / 2 * a1)
+        a3 = rate(y + h / 2 * (v + h / 2 * a1), v + h / 2 * a2)
+        a4 = rate(y + h * (v + h / 2 * a2), v + h * a3)
+        y += h * v + h * h / 6 * (a1 + a2 + a3)
+        v += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        acc[k + 1] = rate(y, v)
+    t = np.linspace(0.0, horizon, count + 1)
+    fine_t = np.linspace(0.0, horizon, max(count, math.ceil(horizon / fine)) + 1)
+    return fine_t, np.interp(fine_t, t, acc) - gravity
+
+
+def damping_loss(scenario, dt: float, motion: tuple | None = None) -> dict[str, float]:
+    """Estimated fraction of each compared peak the fully implicit step ``dt`` damps away, per channel.
+
+    The scheme damps mode ``n`` as stiffness-proportional damping with ``beta = dt`` would (``zeta_n = omega_n dt /
+    2``; fem with that damping reproduces ifdm's peaks: tip_rel_acc 5.23 vs 5.12 % low on the held-out steel rod,
+    3.81 vs 3.78 % at half its step). So: the first :data:`ESTIMATE_MODES` exact modes of the clamped beam driven
+    by the main body's motion (:func:`base_excitation`), each stepped exactly (first-order hold), with the beam's
+    own damping, and with it plus ``beta = dt``; a channel's loss is one minus the ratio of its two peaks (the tip's
+    relative displacement and acceleration, the root curvature for the stress)."""
+    from ..reference.fem import rayleigh_beta
+
+    t, a = base_excitation(scenario) if motion is None else motion
+    h = float(t[1] - t[0])
+    modes = modal.analytic_modes(scenario.beam, ESTIMATE_MODES)
+    beta = rayleigh_beta(scenario.beam)
+    peaks = []
+    for extra in (0.0, dt):
+        out = {channel: np.zeros_like(a) for channel in DAMPING_LOSS_LIMITS}
+        for omega, gain, tip, curvature in zip(modes["omega"], modes["gain"], modes["tip"], modes["root_curvature"]):
+            q, acceleration = _mode_response(omega, (beta + extra) * omega / 2.0, -gain * a, h)
+            out["tip_rel_disp"] += tip * q
+            out["tip_rel_acc"] += tip * acceleration
+            out["root_stress"] += curvature * q
+        peaks.append({channel: float(np.max(np.abs(values))) for channel, values in out.items()})
+    return {channel: 1.0 - peaks[1][channel] / peaks[0][channel] if peaks[0][channel] > 0 else 0.0
+            for channel in DAMPING_LOSS_LIMITS}
+
+
+def _mode_response(omega: float, zeta: float, force, h: float) -> tuple:
+    """``(q, q'')`` of ``q'' + 2 zeta omega q' + omega^2 q = force(t)`` from rest, ``force`` sampled at spacing
+    ``h`` and linear between samples, stepped exactly (the state transition in closed form; a linear recursion by
+    lfilter)."""
+    from scipy import signal
+
+    damped = omega * np.sqrt(complex(1.0 - zeta**2))  # imaginary when overdamped: cos, sin continue as cosh, sinh
+    decay = math.exp(-zeta * omega * h)
+    cosine = (np.cos(damped * h)).real
+    sine = (np.sin(damped * h) / damped).real if abs(damped * h) > 1e-12 else h  # sin(w_d h) / w_d
+    system = np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]])
+    identity = np.eye(2)
+    transition = decay * (cosine * identity + sine * (system + zeta * omega * identity))
+    inverse = np.linalg.inv(system)
+    load = np.array([0.0, 1.0])
+    integral0 = inverse @ (transition - identity)  # int_0^h e^{A s} ds
+    integral1 = inverse @ (h * transition - integral0)  # int_0^h e^{A s} s ds
+    g_start = (integral1 / h) @ load  # the weights of force_k and force_k+1 in x_k+1
+    g_end = (integral0 - integral1 / h) @ load
+    # z_k = x_k - g_end f_k: z_k+1 = T z_k + (T g_end + g_start) f_k; an output row r of x (plus d f) is then
+    # r z_k + (r g_end + d) f_k
+    gain = (transition @ g_end + g_start)[:, None]
+    out = []
+    for row, direct in ((np.array([1.0, 0.0]), 0.0), (system[1], 1.0)):  # q; q'' = -omega^2 q - 2 zeta omega q' + f
+        numerator, denominator = signal.ss2tf(transition, gain, row[None, :], np.array([[row @ g_end + direct]]))
+        out.append(signal.lfilter(numerator[0], denominator, force))
+    return tuple(out)
 
 
 class IfdmEngine(Engine):
