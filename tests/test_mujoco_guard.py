@@ -251,3 +251,14 @@ def test_no_c_compiler_means_the_python_callback(monkeypatch, product):
     monkeypatch.setattr(common, "_C_CALLBACK", [None])
     result = engines.get("mujoco").run(product, CHEAP["mujoco"])
     assert result.settings["callback_used"] == "python" and result["main_disp"][-1] < 0
+
+
+def test_a_law_without_a_value_is_named_not_blamed_on_the_library():
+    """A curve given inline (``curve_table``, not loaded from a file, so no (0, 0) prepended) that starts beyond
+    zero has no Python value below its first point: the guard says so instead of blaming the library."""
+    curve = twin_scenarios.foam_curve()[1:]
+    scn = twin_scenarios.foam_tube_product(curve=curve, duration=0.005)
+    with pytest.raises(EngineFailure, match=r"the law \(Cushion\.force\) is not finite at .*\(does it start at "
+                                            r"\(0, 0\)\?\)") as info:
+        engines.get("mujoco").run(scn, {**CHEAP["mujoco"], "callback": "c"})
+    assert "compute another law" not in str(info.value)

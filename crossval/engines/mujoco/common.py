@@ -458,9 +458,14 @@ def verify_cushion(engine: str, model, data, scenario: Scenario, kind: str) -> N
         length[actuator], velocity[actuator], data.time = y[i], v[i], t[i]
         mujoco.mj_fwdActuation(model, data)
         got[i] = force[actuator]
-    scale = float(np.max(np.abs(expected))) if expected.size else 0.0
+    undefined = ~np.isfinite(expected)
+    if undefined.any():  # the law itself has no value there: say so, not that the library differs
+        first = np.argmax(undefined)
+        problems.append(f"the law (Cushion.force) is not finite at {int(undefined.sum())} of {y.size} states (first "
+                        f"y1 = {y[first]:.6g} m): the cushion curve is not defined there (does it start at (0, 0)?)")
+    scale = float(np.max(np.abs(expected[~undefined]))) if (~undefined).any() else 0.0
     tolerance = GUARD_RTOL * scale
-    bad = np.nonzero(~(np.abs(got - expected) <= tolerance))[0]
+    bad = np.nonzero(~undefined & ~(np.abs(got - expected) <= tolerance))[0]
     if not problems and not bad.size:
         return
     said = []
