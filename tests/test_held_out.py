@@ -1,0 +1,50 @@
+"""Products that are not in models/: every engine at its defaults holds its claimed accuracy against the reference
+of its kinematics (lift-off from a measured curve, re-contact under gravity, cushion and beam damping, a bilateral
+linear cushion, one-way coupling, a heavy one-way body, a light tip mass). A claim broken here is a default tuned to
+the shipped cases, not to the physics. Slow (every engine on each product): ``python -m pytest -m slow
+tests/test_held_out.py``; CI runs it.
+
+The last two are the steel rod's physics pushed further: a 20 kg body on the linear cushion, one-way (exudyn-gebeam
+was 7.6 % off on tip_rel_acc while Exudyn's relative Newton criterion stopped on the 1e4-times heavier main body;
+ifdm 3.6 %), and a light aluminium tube whose 2 g tip mass leaves 2 % of the tip acceleration peak in mode 2
+(exudyn-gebeam 3.1 %, ifdm 6.4 % at its rate rule's step: the contact's jerk excites the vibration at t = 0)."""
+
+import pytest
+
+from crossval import engines, pipeline
+
+import twin_scenarios as products
+
+HELD_OUT = {
+    "foam lift-off": products.foam_tube_product(),
+    "foam, damped, re-contact under gravity": products.foam_tube_product(
+        damping=20.0, damping_ratio=0.02, duration=0.12).with_overrides({"drop.gravity_during_impact": True}),
+    "linear bilateral cushion, steel rod, one-way": products.build(
+        main_mass=6.0, contact="bilateral", k0=2.5e4, e=0.0, section=("circle", 0.0025), length=0.09,
+        density=7850.0, youngs_modulus=2e11, tip_mass=0.01, height=0.5, coupling="one-way", name="steel_one_way"),
+    "stiff cubic cushion, heavy body, steep curve": products.build(
+        main_mass=8.0, curve=products.foam_curve(24, 0.02, 1.5e5, 2e9, plateau=0.3), extrapolate="linear",
+        section=("circle", 0.003), length=0.1, density=7850.0, youngs_modulus=2e11, tip_mass=0.03, height=0.9,
+        name="steep_curve"),
+    "linear cushion, steel rod, one-way, 20 kg body": products.build(
+        main_mass=20.0, contact="bilateral", k0=2.5e4, e=0.0, section=("circle", 0.0025), length=0.09,
+        density=7850.0, youngs_modulus=2e11, tip_mass=0.01, height=0.5, coupling="one-way", name="steel_one_way_heavy"),
+    "aluminium tube, 2 g tip mass, one-way": products.build(
+        main_mass=3.0, contact="bilateral", k0=3e4, e=1e7, length=0.08, tip_mass=0.002, height=0.4,
+        coupling="one-way", name="alu_light_tip"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", list(HELD_OUT))
+def test_every_default_holds_its_claim_on_a_held_out_product(label):
+    scn = HELD_OUT[label]
+    names = [n for n, (ok, _) in engines.available().items() if ok]
+    runs = pipeline.run_scenario(scn, names, uncertainty=False)
+    failed = {e: o.error for e, o in runs.outcomes.items() if not o.ok and not o.unsupported}
+    assert not failed, failed
+    # the engines' claims (their TOLERANCES), not the verdict at the user's requirement
+    broken = {e: {c: f"{100 * ch.peak_error:.3f} % > {100 * ch.claim.rel:.2f} %"
+                  for c, ch in comparison.channels.items() if c in comparison.broken_claims}
+              for e, comparison in runs.comparisons.items() if not comparison.claims_held}
+    assert not broken, f"{label}: claims broken: {broken}"
