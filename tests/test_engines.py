@@ -23,7 +23,6 @@ ENGINES = [n for n in engines.names() if not engines.get(n).CAPABILITIES.referen
 #: (engine, scenario) -> channels whose claim is broken at the defaults, measured (the scenario files' comments):
 #: until issue 23 those scenarios widened the claim to the measurement x 1.25; now the report says "claim broken"
 KNOWN_BROKEN = {
-    ("ifdm", "tabulated_cushion"): {"tip_rel_disp", "tip_rel_acc", "root_stress"},  # 2.47 / 6.85 / 2.48 %
     ("mujoco-flex", "tabulated_cushion"): {"tip_rel_acc"},  # 2.03 %, claim 1 %
     ("mujoco-flex", "physical_drop"): {"tip_rel_acc"},  # +9.0 % at the second impact, claim 1 %
 }
