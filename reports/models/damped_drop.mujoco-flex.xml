@@ -185,7 +185,7 @@
   </deformable>
 
   <actuator>
-    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="10000 72000000 1 150"/>
+    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="10000 72000000 0 1 150"/>
   </actuator>
 
   <keyframe>

@@ -98,7 +98,7 @@
   </tendon>
 
   <actuator>
-    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="0 0 0 0 0 0 1 4.905e+07 0.003"/>
+    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="0 0 0 0 0 0 0 1 4.905e+07 0.003"/>
   </actuator>
 
   <keyframe>

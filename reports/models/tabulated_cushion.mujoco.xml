@@ -98,7 +98,7 @@
   </tendon>
 
   <actuator>
-    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="10000 72000000 1 0 1"/>
+    <general name="cushion" joint="drop" biastype="user" gainprm="0" biasprm="10000 72000000 0 1 0 1"/>
   </actuator>
 
   <custom>
