@@ -1,7 +1,8 @@
 """Stored regression baselines: every shipped scenario on every available engine at its defaults matches its
 stored histories (OpenFAST's rule, tolerances from the noise floor measured across BLAS kernels, thread counts
 and numpy's SIMD dispatch, crossval/baseline.py); the check fails, naming the channel, on a 0.01 % change of a
-stored channel or on a changed engine default."""
+stored channel or on a changed engine default.  The longest drops (``conftest.LONG_DROPS``) run with ``-m slow``
+and in CI."""
 
 import json
 import shutil
@@ -12,12 +13,13 @@ import pytest
 from crossval import baseline, engines, scenario
 from crossval.errors import UnsupportedScenario
 
-from conftest import default_run
+from conftest import MATRIX, default_run, matrix_case
 
-PAIRS = [(s, e) for s in scenario.shipped_scenarios() for e in engines.names()]
+PAIRS = [matrix_case(s, e) for s in scenario.shipped_scenarios() for e in engines.names()]
 
 
 @pytest.mark.parametrize("scenario_name, engine_name", PAIRS)
+@MATRIX
 def test_fresh_run_matches_its_stored_baseline(scenario_name, engine_name):
     ok, reason = engines.get(engine_name).availability()
     if not ok:

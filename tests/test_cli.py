@@ -8,9 +8,7 @@ import pytest
 
 from crossval.result import CHANNELS
 
-
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "crossval", *args], capture_output=True, text=True, cwd=cwd)
+from conftest import cli as _cli
 
 
 def test_run_json_contract():

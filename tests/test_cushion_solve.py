@@ -39,7 +39,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import twin_scenarios
-from conftest import default_run
+from conftest import MATRIX, default_run
 from crossval import scenario
 from crossval.errors import EngineFailure
 from crossval.reference import fem
@@ -355,6 +355,7 @@ SHIPPED = scenario.list_scenarios()
 
 @pytest.mark.parametrize("engine", ["fem", "ifdm"])
 @pytest.mark.parametrize("name", SHIPPED)
+@MATRIX
 def test_every_shipped_scenario_runs(engine, name):
     result = default_run(engine, name)
     assert all(np.all(np.isfinite(result[c])) for c in result.channels)
@@ -409,6 +410,7 @@ def _check_kernel(kernel: str, threads: int, cases) -> None:
 
 
 @pytest.mark.parametrize("kernel", ["Prescott", "Haswell"])
+@MATRIX
 def test_runs_agree_under_other_blas_kernels(kernel):
     _check_kernel(kernel, 1, KERNEL_CASES)
 

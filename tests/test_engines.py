@@ -5,7 +5,8 @@ and the protocol every engine declares. The verdict at the user's requirement is
 
 A geometrically nonlinear simulator is judged against ``fem-nl``, a linear method against ``fem``: on the
 large-deflection scenarios the two references differ by the linear theory's model-form error (0.2-0.8 %), which
-no engine should be blamed or credited for.
+no engine should be blamed or credited for.  The longest drops (``conftest.LONG_DROPS``) run with ``-m slow`` and
+in CI.
 """
 
 import pytest
@@ -16,7 +17,7 @@ from crossval.engines.base import KINEMATICS
 from crossval.errors import UnsupportedScenario
 from crossval.result import CHANNELS, COMPARED
 
-from conftest import default_run
+from conftest import MATRIX, default_run, matrix_case
 
 ENGINES = [n for n in engines.names() if not engines.get(n).CAPABILITIES.reference]
 
@@ -34,8 +35,9 @@ def _available(name):
         pytest.skip(f"{name} unavailable: {reason}")
 
 
-@pytest.mark.parametrize("scenario_name", scenario.shipped_scenarios())
-@pytest.mark.parametrize("engine_name", ENGINES)
+@pytest.mark.parametrize("scenario_name, engine_name",
+                         [matrix_case(s, e) for e in ENGINES for s in scenario.shipped_scenarios()])
+@MATRIX
 def test_engine_holds_its_claims_against_its_reference(engine_name, scenario_name):
     _available(engine_name)
     reference = engines.reference_for(engine_name)

@@ -44,8 +44,9 @@ def test_newmark_is_second_order_on_the_main_body(baseline):
     assert 1.8 < _order(steps, errors[:, 0]) < 2.2, errors[:, 0]
 
 
-@pytest.mark.parametrize("name, overrides", [(n, {}) for n in scenario.list_scenarios()]
-                         + [("hao_chen_2015", {"beam.tip_mass": 0.0})])
+@pytest.mark.parametrize("name, overrides",
+                         [pytest.param(n, {}, marks=[pytest.mark.slow] if n == "physical_drop" else [])  # 0.6 s window
+                          for n in scenario.list_scenarios()] + [("hao_chen_2015", {"beam.tip_mass": 0.0})])
 def test_default_settings_converge_peaks_to_0p1_percent(name, overrides):
     """Defaults vs a 6x finer mesh and 4x finer step: the accuracy class the comparisons need, < 0.1 % on the three peaks. The case without
     a tip mass is the hardest: its tip acceleration is carried by the higher modes."""
