@@ -63,7 +63,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 __all__ = [
     "SAE_J211_DESIGN_FACTOR", "CFC_CLASSES", "cfc_coefficients", "cfc_filter", "cfc_magnitude_db",
@@ -166,6 +165,8 @@ def cfc_filter(time_or_dt, values, cfc: float, *, design_factor: float = SAE_J21
     dt = _step(time_or_dt, n)
     b, a = cfc_coefficients(cfc, dt, design_factor)
     padlen = min(n - 1, int(math.ceil(_PAD_PERIODS / (float(cfc) * dt))))
+    from scipy import signal  # here, not at import: scipy.signal costs a second of every command's start
+
     return signal.filtfilt(b, a, y, axis=axis, padtype="odd", padlen=padlen)
 
 
@@ -189,6 +190,8 @@ def cfc_magnitude_db(frequencies, cfc: float, dt: float, design_factor: float = 
     if not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f >= 0.5 / dt):
         raise ValueError("frequencies must be finite, non-negative and below Nyquist")
     b, a = cfc_coefficients(cfc, dt, design_factor)
+    from scipy import signal
+
     _, h = signal.freqz(b, a, worN=np.atleast_1d(f), fs=1.0 / dt)
     with np.errstate(divide="ignore"):
         return (40.0 * np.log10(np.abs(h))).reshape(f.shape)
