@@ -510,13 +510,15 @@ def test_bad_sweep_input_is_exit_2_before_any_worker_starts(capsys, monkeypatch,
     _one_line_error(err)
 
 
-def test_an_unreachable_dask_scheduler_is_exit_2_within_its_timeout():
-    start = time.monotonic()
-    proc = _cli(*SWEEP[:4], "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", timeout=60)
-    elapsed = time.monotonic() - start
-    assert proc.returncode == 2 and elapsed < sweeps.DASK_CONNECT_TIMEOUT_S + 15, (elapsed, proc.stderr)
-    line = _one_line_error(proc.stderr)
-    assert "--scheduler tcp://127.0.0.1:1" in line and f"{sweeps.DASK_CONNECT_TIMEOUT_S} s" in line
+def test_an_unreachable_dask_scheduler_is_exit_2_at_once():
+    """Nothing listens on port 1: refused at once, not after dask's connect timeout; an impossible port too."""
+    for address, expected in [("tcp://127.0.0.1:1", "nothing listens there"), ("localhost:99999", "port in 1..65535")]:
+        start = time.monotonic()
+        proc = _cli(*SWEEP[:4], "--executor", "dask", "--scheduler", address, timeout=60)
+        elapsed = time.monotonic() - start
+        assert proc.returncode == 2 and elapsed < sweeps.DASK_CONNECT_TIMEOUT_S, (elapsed, proc.stderr)
+        line = _one_line_error(proc.stderr)
+        assert f"--scheduler {address}" in line and expected in line, line
 
 
 # ---------------------------------------------------------------------------------------------- pipes

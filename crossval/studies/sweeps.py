@@ -605,6 +605,7 @@ def _dask_client(workers: int | None, scheduler):
         return client, close
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise CrossvalError(f"--scheduler: expected an address such as tcp://host:8786, got {scheduler!r}")
+    _probe_scheduler(scheduler)  # an address nobody answers fails at once, not after dask's connect timeout
     try:
         client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
     except Exception as exc:
@@ -612,6 +613,30 @@ def _dask_client(workers: int | None, scheduler):
                             f"({_one_line(f'{type(exc).__name__}: {exc}')}); start one (dask scheduler) or fix the "
                             "address") from None
     return client, client.close
+
+
+def _probe_scheduler(address: str) -> None:
+    """Refuse at once a TCP address with no port or an impossible one, or where nothing listens (dask's own
+    connect retries a refused connection until its timeout)."""
+    import socket
+    import urllib.parse
+
+    parts = urllib.parse.urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme not in ("tcp", "tls"):
+        return  # another transport (inproc, ucx, ...): dask's own connect decides
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = parts.hostname, -1
+    if not host or port is None or not 0 < port < 65536:
+        raise CrossvalError(f"--scheduler {address}: expected host:port with a port in 1..65535, such as "
+                            "tcp://host:8786")
+    try:
+        socket.create_connection((host, port), timeout=DASK_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        reason = "nothing listens there" if isinstance(exc, ConnectionRefusedError) else _one_line(str(exc))
+        raise CrossvalError(f"--scheduler {address}: no dask scheduler reached ({reason}); start one (dask "
+                            "scheduler) or fix the address") from None
 
 
 def _dask_map(function, items: Sequence, workers: int | None, scheduler, on_done, connected=None) -> None:
