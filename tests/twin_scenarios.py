@@ -112,6 +112,16 @@ def main_body_events(scenario, horizon: float | None = None) -> dict:
     return events
 
 
+def _covers(curve, main_mass, v0, gravity_during_impact, beam_allowance=0.1) -> bool:
+    """The curve stores twice the drop's energy by its end: the main body (plus ``beam_allowance`` kg for the beam
+    and tip mass it carries) arriving at ``v0``, and the weight's work over the curve with gravity on."""
+    table = np.asarray(curve)
+    stored = float(np.sum(0.5 * (table[1:, 1] + table[:-1, 1]) * np.diff(table[:, 0])))
+    mass = main_mass + beam_allowance
+    needed = 0.5 * mass * v0**2 + (mass * 9.81 * table[-1, 0] if gravity_during_impact else 0.0)
+    return stored >= 2.0 * needed
+
+
 @st.composite
 def scenarios(draw):
     """A valid scenario exercising one combination of the features twin paths may treat differently.
@@ -124,15 +134,26 @@ def scenarios(draw):
     e = draw(st.sampled_from([0.0, 1e7, 7.2e7, 3e8]))
     height = draw(st.floats(0.2, 1.0))
     v0 = math.sqrt(2 * 9.81 * height)
+    # gravity after contact (a prescribed pulse refuses it): the cushion then also carries the weight
+    pulse = None
+    if draw(st.integers(0, 5)) == 5:
+        pulse = (draw(st.floats(100.0, 1000.0)), draw(st.floats(1e-3, 6e-3)))
+    gravity_during_impact = pulse is None and draw(st.booleans())
     # a curve that ends before the peak compression needs extrapolation: let the strategy choose both
     use_curve = draw(st.booleans())
     curve, extrapolate, cushion_e = None, "none", e
     if use_curve:
         extrapolate = draw(st.sampled_from(["none", "linear"]))
-        # the linear spring's peak compression bounds the cubic one's: the table covers it unless extrapolated
-        reach = v0 * math.sqrt(main_mass / k)
-        end = reach * (1.2 if extrapolate == "none" else draw(st.floats(0.4, 1.2)))
-        curve = foam_curve(draw(st.integers(8, 40)), end, k, e, draw(st.sampled_from([0.0, 0.3])))
+        points, plateau = draw(st.integers(8, 40)), draw(st.sampled_from([0.0, 0.3]))
+        reach = v0 * math.sqrt(main_mass / k)  # the linear spring's peak compression
+        if extrapolate == "none":
+            # the table covers the drop: twice the impact energy (and the weight's work) stored by its end
+            end = reach
+            while not _covers(foam_curve(points, end, k, e, plateau), main_mass, v0, gravity_during_impact):
+                end *= 1.25
+        else:
+            end = reach * draw(st.floats(0.4, 1.2))
+        curve = foam_curve(points, end, k, e, plateau)
         # the cushion's own k0 / e are unused with a curve; users leave e at 0 (the trigger of issue 21) or not
         cushion_e = draw(st.sampled_from([0.0, e]))
     critical = 2.0 * math.sqrt(k * main_mass)
@@ -141,11 +162,6 @@ def scenarios(draw):
     tube = draw(st.booleans())
     section = ("tube", radius, 0.6 * radius) if tube else ("circle", radius)
     steel = draw(st.booleans())
-    pulse = None
-    if draw(st.integers(0, 5)) == 5:
-        pulse = (draw(st.floats(100.0, 1000.0)), draw(st.floats(1e-3, 6e-3)))
-    # gravity after contact (a prescribed pulse refuses it): the cushion then also carries the weight
-    gravity_during_impact = pulse is None and draw(st.booleans())
     return build(main_mass=main_mass, contact=contact, curve=curve, k0=k, e=cushion_e, extrapolate=extrapolate,
                  damping=damping, length=draw(st.floats(0.05, 0.12)), section=section,
                  density=7850.0 if steel else 2700.0, youngs_modulus=2e11 if steel else 7e10,
