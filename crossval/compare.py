@@ -260,3 +260,65 @@ def compare(reference: TimeHistory, compared: TimeHistory, tolerances: Mapping[s
         )
     missing = tuple(c for c in channels if c not in both)
     return PairComparison(reference.scenario, reference.engine, compared.engine, out, missing, cfc)
+
+
+# ---------------------------------------------------------------------------------------------- the decision
+@dataclass(frozen=True)
+class StressDecision:
+    """One engine's answer to the product question: does the peak root stress exceed the allowable?"""
+
+    engine: str
+    stress: float  #: peak |root stress| [Pa]
+    allowable: float  #: [Pa]
+    reference: str  #: the reference of the engine's kinematics
+    reference_stress: float  #: its peak |root stress| [Pa] (nan when it did not run)
+    requirement: float  #: the requirement on root_stress, relative
+
+    @property
+    def margin(self) -> float:
+        """``allowable / stress - 1``: positive below the allowable, negative above it."""
+        return self.allowable / self.stress - 1.0 if self.stress > 0 else math.inf
+
+    @property
+    def exceeds(self) -> bool:
+        return self.stress > self.allowable
+
+    @property
+    def flipped(self) -> bool:
+        """The engine's decision differs from its reference's: its error alone changed the answer."""
+        return math.isfinite(self.reference_stress) and (self.reference_stress > self.allowable) != self.exceeds
+
+    @property
+    def could_flip(self) -> bool:
+        """The engine's error on the stress is at least the reference's distance to the allowable: large enough
+        to flip the decision (flipped, or the same error the other way would)."""
+        return (math.isfinite(self.reference_stress)
+                and abs(self.stress - self.reference_stress) >= abs(self.reference_stress - self.allowable))
+
+    @property
+    def within_requirement(self) -> bool:
+        """The reference's stress is within the requirement of the allowable: an engine that meets the
+        requirement could still land on either side, so the decision needs better than the requirement."""
+        return (math.isfinite(self.reference_stress)
+                and abs(self.reference_stress - self.allowable) <= self.requirement * self.reference_stress)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"engine": self.engine, "stress_Pa": self.stress, "allowable_Pa": self.allowable,
+                "margin": self.margin, "exceeds": self.exceeds, "reference": self.reference,
+                "reference_stress_Pa": self.reference_stress if math.isfinite(self.reference_stress) else None,
+                "flipped": self.flipped, "could_flip": self.could_flip,
+                "within_requirement": self.within_requirement}
+
+
+def stress_decisions(scenario, results: Mapping[str, TimeHistory]) -> list[StressDecision]:
+    """Every engine's allowable-stress decision on ``scenario`` (engine -> its run, references included), each
+    beside the reference of its kinematics."""
+    requirement = requirement_for("root_stress", getattr(scenario, "acceptance", None)).rel
+    out = []
+    for name, result in results.items():
+        reference = engines.reference_for(name)
+        ref = results.get(reference)
+        out.append(StressDecision(name, float(result.peak("root_stress").abs), float(scenario.beam.allowable_stress),
+                                  reference, float(ref.peak("root_stress").abs) if ref is not None else math.nan,
+                                  requirement))
+    return out

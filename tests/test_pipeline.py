@@ -148,7 +148,11 @@ def test_strict_exits_1_on_a_failed_verdict(tmp_path):
     kwargs = dict(reports_dir=tmp_path / "out", scenarios=[str(tight)], engine_names="fem,ifdm", quick=True)
     assert pipeline.run_all(**kwargs) == 0
     assert pipeline.run_all(strict=True, **kwargs) == 1
-    assert "**FAIL**" in (tmp_path / "out" / "index.md").read_text()
+    index = (tmp_path / "out" / "index.md").read_text()
+    assert "**FAIL**" in index
+    # the answer: ifdm fails the tightened requirement, so it is not among the engines that meet it
+    answer = index.split("## How to read this")[0]
+    assert re.search(r"\| `ifdm` \| 0 pass, 1 \*\*FAIL\*\*", answer) and "**No engine meets" in answer, answer
 
 
 def test_the_reference_uncertainty_makes_a_verdict_undecidable(baseline):
@@ -172,3 +176,30 @@ def test_the_reference_uncertainty_makes_a_verdict_undecidable(baseline):
     assert verdict(error - 0.5e-3, {"tip_rel_acc": 0.0}).channels["tip_rel_acc"].verdict == "fail"
     # the engine's claim is the same in all four: the requirement decides, the claim is only shown
     assert len({verdict(r).channels["tip_rel_acc"].claim_held for r in (error - 2e-3, error + 2e-3)}) == 1
+
+
+def test_the_answer_is_the_first_section_of_the_index(quick_report):
+    """The first screen: the answer (per engine and the engine x scenario matrix) before how to read the rest; the
+    failed engine is a row with its count, not a gap."""
+    folder, _ = quick_report
+    index = (folder / "index.md").read_text()
+    sections = re.findall(r"^## (.+)$", index, flags=re.M)
+    assert sections[0] == "The answer" and sections[1] == "How to read this", sections[:3]
+    answer = index.split("## How to read this")[0]
+    assert re.search(r"\| `ifdm` \| .*1 \*\*failed\*\* or without a verdict \(broken_ifdm\)", answer)
+    assert re.search(r"\| \[broken_ifdm\]\(broken_ifdm\.md\) \| \*\*failed\*\* \|", answer)
+    assert "Requirement: 1 % on each of the three compared peaks" in answer
+
+
+def test_a_decision_near_the_allowable_is_flagged():
+    """Hand-computed cases of the allowable-stress decision (150 MPa, 1 % requirement)."""
+    from crossval.compare import StressDecision
+
+    flipped = StressDecision("e", 151e6, 150e6, "fem", 149e6, 0.01)
+    assert flipped.exceeds and flipped.flipped and flipped.could_flip and flipped.margin == pytest.approx(150 / 151 - 1)
+    agree = StressDecision("e", 149.5e6, 150e6, "fem", 148e6, 0.01)  # 1.5 MPa error, 2 MPa from the allowable
+    assert not agree.exceeds and not agree.flipped and not agree.could_flip and not agree.within_requirement
+    close = StressDecision("e", 148.2e6, 150e6, "fem", 149e6, 0.01)  # 0.8 MPa error, 1 MPa < 1 % of 149 MPa
+    assert not close.could_flip and close.within_requirement
+    large = StressDecision("e", 146e6, 150e6, "fem", 148e6, 0.01)  # 2 MPa error, the other way: could flip
+    assert not large.flipped and large.could_flip

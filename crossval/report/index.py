@@ -1,12 +1,15 @@
-"""``index.md``: what was run, the verdict table (each engine against the reference of its kinematics), the
-validity warnings, the allowable-stress verdicts and the links to every page."""
+"""``index.md``: first the answer (per engine: its verdicts at the requirement over every scenario, worst error,
+claims, cost and the envelope's cheapest settings; the engine x scenario matrix), then what was run, the verdict
+table (each engine against the reference of its kinematics), the validity warnings, the allowable-stress verdicts
+with every engine's decision, and the links to every page."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..compare import stress_decisions
 from ..engines import REFERENCES
-from ..result import COMPARED
+from ..result import COMPARED, settings_text
 from .render import LABEL, VERDICT, claim_text, markdown_table, pair_verdict, percent
 
 LINEAR, LARGE = REFERENCES["linear"], REFERENCES["large-rotation"]
@@ -70,8 +73,114 @@ def drift_markdown(runset) -> str:
                               "versions (stored → now)"], rows))
 
 
+#: how a verdict reads in a cell of the answer's matrix
+SHORT = {"pass": "pass", "fail": "**FAIL**", "undecidable": "*undecidable*"}
+
+
+def _worst(comparison) -> tuple[float, str]:
+    """(largest |peak error| over the compared channels, its channel) of one engine pair."""
+    errors = [(abs(ch.peak_error), c) for c, ch in comparison.channels.items()
+              if c in COMPARED and np.isfinite(ch.peak_error)]
+    return max(errors, default=(np.nan, ""))
+
+
+def _requirement_phrase(runset) -> str:
+    """The requirement, once, when every scenario states the same; else where each differs, per cell."""
+    texts = {tuple(ch.requirement.text(ch.unit) for c, ch in sorted(comp.channels.items()) if c in COMPARED)
+             for runs in runset.runs.values() for comp in runs.comparisons.values()}
+    if len(texts) == 1:
+        (only,) = texts
+        if len(set(only)) == 1:
+            return f"{only[0]} on each of the three compared peaks"
+    return "each scenario's own (its page and the verdict table below name it)"
+
+
+def answer_markdown(runset) -> str:
+    """The first screen: per engine, its verdicts at the requirement over every scenario, its worst error, its
+    claims and cost, and the cheapest settings the envelope study found; then the engine x scenario matrix."""
+    names = [e for e in runset.engines if not getattr(runset.capabilities.get(e), "reference", False)]
+    envelopes = runset.studies.get("envelope", {}) if runset.studies else {}
+    out = [f"## The answer\n\nRequirement: {_requirement_phrase(runset)} (the user's: `[acceptance]` or "
+           "`--require`), each engine against the reference of its kinematics, at its default settings. An engine "
+           "**meets it** on a scenario when its error plus the reference's numerical uncertainty is within it.\n\n"]
+    rows, meets = [], []
+    for engine in names:
+        counts = {"pass": 0, "fail": 0, "undecidable": 0}
+        failed, unsupported, broken, walls, worst = [], 0, 0, [], (np.nan, "", "")
+        for scenario_name, runs in runset.runs.items():
+            outcome = runs.outcomes.get(engine)
+            if outcome is None:
+                continue
+            if outcome.unsupported:
+                unsupported += 1
+                continue
+            if not outcome.ok:
+                failed.append(scenario_name)
+                continue
+            walls.append(outcome.result.wall_time_s)
+            comparison = runs.comparisons.get(engine)
+            if comparison is None:
+                failed.append(scenario_name)  # ran, but no verdict (its reference failed): missing_verdicts
+                continue
+            counts[comparison.verdict] += 1
+            broken += bool(comparison.broken_claims)
+            error, channel = _worst(comparison)
+            if not np.isfinite(worst[0]) or error > worst[0]:
+                worst = (error, scenario_name, channel)
+        if not any(counts.values()) and not failed:
+            continue
+        verdicts = ", ".join([f"{counts['pass']} pass"] + [f"{n} {SHORT[v]}" for v, n in counts.items()
+                                                          if n and v != "pass"]
+                             + ([f"{len(failed)} **failed** or without a verdict ({', '.join(failed)})"] if failed
+                                else []) + ([f"{unsupported} not modelled"] if unsupported else []))
+        env = envelopes.get(engine)
+        best = env.recommendations.get(min(env.recommendations)) if env is not None and env.recommendations else None
+        cheapest = "–" if env is None else "not reached" if best is None else (
+            f"`{settings_text(best.settings)}` (worst {percent(best.worst[0])})")
+        wall = float(np.median(walls)) if walls else np.nan
+        if counts["pass"] and not counts["fail"] and not counts["undecidable"] and not failed:
+            meets.append((wall, engine))
+        rows.append([f"`{engine}`", verdicts,
+                     f"{percent(worst[0])} ({worst[1]}, {LABEL.get(worst[2], worst[2])})" if worst[1] else "–",
+                     "held" if not broken else f"*broken on {broken}*", f"{wall:.3g} s" if walls else "–", cheapest])
+    threshold = next(iter(envelopes.values())).recommendations if envelopes else {}
+    envelope_header = (f"cheapest settings for ≤ {100 * min(threshold):g} % over the envelope (studies)"
+                       if threshold else "cheapest settings over the envelope (studies not run)")
+    out.append(markdown_table(["engine", "verdicts over the scenarios", "worst peak error (scenario, channel)",
+                               "its own claims", "median wall per drop", envelope_header], rows))
+    if meets:
+        ranked = ", ".join(f"`{e}` ({w:.3g} s per drop)" for w, e in sorted(meets))
+        out.append(f"\n**Meets the requirement on every scenario it ran, cheapest first:** {ranked}. Wall times "
+                   "are this machine's (provenance on each scenario page).\n")
+    else:
+        out.append("\n**No engine meets the requirement on every scenario it ran**: see the matrix.\n")
+    out.append("\nPer scenario (cell: verdict at the requirement, worst of the three peak errors, wall time; † "
+               "the engine's own claim broken):\n\n")
+    rows = []
+    for scenario_name, runs in runset.runs.items():
+        cells = []
+        for engine in names:
+            outcome = runs.outcomes.get(engine)
+            comparison = runs.comparisons.get(engine)
+            if outcome is None:
+                cells.append("–")
+            elif outcome.unsupported:
+                cells.append("not modelled")
+            elif not outcome.ok:
+                cells.append("**failed**")
+            elif comparison is None:
+                cells.append("no verdict (reference failed)")
+            else:
+                cells.append(f"{SHORT[comparison.verdict]} {percent(_worst(comparison)[0], 2)} "
+                             f"{outcome.result.wall_time_s:.2g} s" + (" †" if comparison.broken_claims else ""))
+        rows.append([f"[{scenario_name}]({scenario_name}.md)", *cells])
+    out.append(markdown_table(["scenario", *[f"`{e}`" for e in names]], rows))
+    return "".join(out)
+
+
 def index_markdown(runset) -> str:
-    out = ["# crossval report: can this simulator be trusted for the critical component?\n", HOW_TO_READ]
+    out = ["# crossval report: can this simulator be trusted for the critical component?\n\n",
+           answer_markdown(runset), "\n", HOW_TO_READ]
     out.append("## What was run\n")
     rows = []
     for name, (ok, info) in runset.engines.items():
@@ -124,11 +233,16 @@ def index_markdown(runset) -> str:
                          f"{allowable / 1e6:.0f} MPa", "**no verdict**"])
             continue
         peak = ref.peak("root_stress").abs
+        decisions = stress_decisions(runs.scenario, {e: o.result for e, o in runs.outcomes.items() if o.ok})
+        flagged = ([f"`{d.engine}` **flipped**" for d in decisions if d.flipped]
+                   + [f"`{d.engine}` could flip" for d in decisions if d.could_flip and not d.flipped])
         rows.append([f"[{name}]({name}.md)", f"{peak / 1e6:.2f} MPa",
                      f"{large.peak('root_stress').abs / 1e6:.2f} MPa" if large is not None else "–",
-                     f"{allowable / 1e6:.0f} MPa", "**exceeds**" if peak > allowable else "below"])
-    out.append(markdown_table(["scenario", f"peak root stress ({LINEAR})", f"({LARGE})", "allowable", "verdict"],
-                              rows))
+                     f"{allowable / 1e6:.0f} MPa", f"{100 * (allowable / peak - 1):+.1f} %",
+                     "**exceeds**" if peak > allowable else "below",
+                     ", ".join(flagged) or f"all {len(decisions)} agree"])
+    out.append(markdown_table(["scenario", f"peak root stress ({LINEAR})", f"({LARGE})", "allowable", "margin",
+                               "verdict", "the engines' decisions (error vs distance to the allowable)"], rows))
     out.append("\n## Pages\n")
     out.append("- [The paper's studies: Tables 2 and 3, Figures 4-7](paper.md)\n")
     if runset.studies:

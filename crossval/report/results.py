@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from .. import baseline, engines
+from ..compare import stress_decisions
 from ..io import atomic_write_text
 from ..provenance import build_info, stamp
 from ..result import COMPARED
@@ -53,6 +54,8 @@ def scenario_entry(runs) -> dict:
                          for c, ch in comparison.channels.items() if c in COMPARED}}
     for name, channels in runs.uncertainty.items():
         out["uncertainty"][name] = {c: _number(u.u) for c, u in channels.items()}
+    out["stress_decisions"] = [d.to_dict() for d in stress_decisions(
+        runs.scenario, {e: o.result for e, o in runs.outcomes.items() if o.ok})]
     ref = runs.reference
     allowable = runs.scenario.beam.allowable_stress
     out["allowable_stress"] = {"allowable_Pa": allowable, "reference": engines.REFERENCES["linear"],
@@ -132,6 +135,12 @@ def differences(committed: dict, fresh: dict) -> list[str]:
         if old["missing_verdicts"] != new["missing_verdicts"]:
             out.append(f"{name}: missing verdicts {old['missing_verdicts']} in the reports, "
                        f"{new['missing_verdicts']} now")
+        decided = {d["engine"]: (d["exceeds"], d["flipped"]) for d in old.get("stress_decisions", [])}
+        for d in new.get("stress_decisions", []):
+            if decided.pop(d["engine"], None) != (d["exceeds"], d["flipped"]):
+                out.append(f"{name} {d['engine']}: allowable-stress decision (exceeds, flipped) now "
+                           f"{(d['exceeds'], d['flipped'])}, not as in the reports")
+        out.extend(f"{name} {e}: an allowable-stress decision in the reports, none now" for e in decided)
         if old["allowable_stress"]["verdict"] != new["allowable_stress"]["verdict"]:
             out.append(f"{name}: allowable-stress verdict {old['allowable_stress']['verdict']} in the reports, "
                        f"{new['allowable_stress']['verdict']} now")

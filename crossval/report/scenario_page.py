@@ -13,7 +13,7 @@ from ..filters import filter_text
 from ..io import atomic_write_text
 from ..reference.modes import PAPER_TABLE3_HZ
 from ..result import CHANNELS, COMPARED, settings_text
-from ..compare import requirements
+from ..compare import requirements, stress_decisions
 from .render import (DISPLAY, LABEL, VERDICT, claim_text, engine_style, markdown_table, pair_verdict, percent, pyplot,
                      requirement_text, save_figure, thin, with_uncertainty)
 
@@ -81,6 +81,7 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
                    else "is below the allowable stress")
         out.append(f"\n## Allowable stress\n\nThe peak root stress ({peak / 1e6:.2f} MPa, `{ref.engine}`) {verdict} "
                    f"({allowable / 1e6:.0f} MPa; elastic limit {scn.beam.elastic_limit / 1e6:.0f} MPa).\n")
+        out.append(decisions_markdown(runs))
     out.append(_provenance(runs))
     exported = [e for e, o in runs.outcomes.items() if o.ok and (folder / "models" / f"{scn.name}.{e}.xml").exists()]
     for engine in exported:
@@ -89,6 +90,28 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
     page = folder / f"{scn.name}.md"
     atomic_write_text(page, "".join(out))
     return written + [page]
+
+
+def decisions_markdown(runs) -> str:
+    """Each engine's answer to the allowable-stress question, its margin, and whether its error decides it."""
+    results = {e: o.result for e, o in runs.outcomes.items() if o.ok}
+    decisions = stress_decisions(runs.scenario, results)
+    if not decisions:
+        return ""
+    rows = []
+    for d in decisions:
+        flag = ("**decision flipped** against its reference" if d.flipped else
+                "*error large enough to flip it*" if d.could_flip else "")
+        rows.append([f"`{d.engine}`", f"{d.stress / 1e6:.3f} MPa", f"{100 * d.margin:+.2f} %",
+                     "**exceeds**" if d.exceeds else "below", f"`{d.reference}`", flag])
+    linear = next((d for d in decisions if d.engine == REFERENCES["linear"]), decisions[0])
+    note = (f"\nThe reference's stress is within the requirement ({100 * linear.requirement:g} %) of the "
+            "allowable: an engine that meets the requirement could still give either answer here.\n"
+            if linear.within_requirement else "")
+    return ("\nPer engine (margin: allowable / stress - 1; flagged where the engine's error against the reference "
+            "of its kinematics is at least that reference's distance to the allowable):\n\n"
+            + markdown_table(["engine", "peak root stress", "margin to the allowable", "decision", "reference",
+                              "its error and the decision"], rows) + note)
 
 
 def _extrema(runs) -> str:
