@@ -280,7 +280,9 @@ def cmd_dbc(args) -> int:
             raise CrossvalError("--durations: at least 2 positive durations [s], e.g. --durations 0.001,0.003,0.01")
     if not 2 <= args.count <= 200:
         raise CrossvalError(f"--count: must be in [2, 200], got {args.count}")
-    scn = _load(args)
+    from .compare import with_requirement
+
+    scn = with_requirement(_load(args), _require(args))
     for name in names:
         ok, why = engines.get(name).availability()
         if not ok:
@@ -307,10 +309,19 @@ def cmd_dbc(args) -> int:
             closed = b.closed_form
             print(f"{scn.name} on {b.engine} ({b.version}, {settings_text(b.settings)}): damage boundary, allowable "
                   f"{b.allowable / 1e6:g} MPa, {b.wall_time_s:.1f} s")
-            print(f"  {'T [ms]':>9s} {'A_c [m/s^2]':>12s} {'A_c [g]':>8s} {'dv [m/s]':>9s} {'exact modes':>12s}")
-            for p, exact in zip(b.points, closed["peaks"]):
-                text = p.failure or f"{p.peak:12.2f} {p.peak / 9.80665:8.2f} {p.velocity_change:9.4f} {exact:12.2f}"
+            print(f"  {'T [ms]':>9s} {'A_c [m/s^2]':>12s} {'A_c [g]':>8s} {'dv [m/s]':>9s} {'exact modes':>12s} "
+                  f"{'diff':>8s}")
+            for p, exact, diff in zip(b.points, closed["peaks"], b.deviations()):
+                mark = f" > {100 * b.requirement:g} % required" if abs(diff) > b.requirement else ""
+                text = p.failure or (f"{p.peak:12.2f} {p.peak / 9.80665:8.2f} {p.velocity_change:9.4f} {exact:12.2f} "
+                                     + (f"{100 * diff:+7.2f}%{mark}" if math.isfinite(diff) else "       –"))
                 print(f"  {1e3 * p.duration:9.4g} {text}")
+            beyond = b.beyond_requirement()
+            if beyond:
+                print(f"  WARNING: {b.engine}'s critical peak is further from the exact modal boundary than the "
+                      f"requirement ({100 * b.requirement:g} %) at T = "
+                      + ", ".join(f"{1e3 * p.duration:.3g} ms ({100 * d:+.1f} %)" for p, d in beyond)
+                      + ": do not read the boundary there from this engine at these settings")
             print(f"  critical acceleration {b.critical_acceleration:.2f} m/s^2 at the longest pulse (closed form, "
                   f"quasi-static: {closed['critical_acceleration']:.2f}); critical velocity change "
                   f"{b.critical_velocity_change:.4f} m/s at the shortest (first mode's impulse: "
@@ -321,7 +332,10 @@ def cmd_dbc(args) -> int:
                   f"{check.critical_peak:.1f} m/s^2 (textbook margin {100 * check.textbook_margin:+.1f} %); the drop's "
                   f"own stress {check.direct_stress / 1e6:.1f} MPa (margin {100 * check.direct_margin:+.1f} %), the "
                   f"equivalent pulse's {check.equivalent_stress / 1e6:.1f} MPa: the methods "
-                  f"{'agree' if check.agree else 'DISAGREE'}, textbook error {100 * check.textbook_error:+.1f} %")
+                  f"{'agree' if check.agree else 'DISAGREE'}, textbook error {100 * check.textbook_error:+.1f} %"
+                  + (f"; WARNING: {check.engine}'s critical peak there is {100 * check.boundary_deviation:+.1f} % "
+                     f"from the exact modal one, beyond the requirement ({100 * check.requirement:g} %)"
+                     if check.beyond_requirement else ""))
     return 1 if failed else 0
 
 
@@ -591,6 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--opt", action="append", metavar="ENGINE.KEY=VALUE", help="engine setting, e.g. mujoco.links=8")
     p.add_argument("--count", type=int, default=10, help="pulse durations, log-spaced over T1 / 20 .. 10 T1")
     p.add_argument("--durations", default=None, metavar="T1,T2,...", help="pulse durations [s] instead of --count")
+    p.add_argument("--require", action="append", metavar="root_stress=PERCENT%",
+                   help="accuracy requirement on the root stress: a critical peak further than this from the exact "
+                        "modal boundary is marked (default: the scenario's [acceptance], else 1%%)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_dbc)
 

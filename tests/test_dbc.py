@@ -97,3 +97,34 @@ def test_reliability_of_an_uncertain_pulse_agrees_with_the_damage_boundary():
     exact = float(stats.norm.sf(critical, loc, scale))
     assert result.ci95[0] <= exact <= result.ci95[1]
     assert result.importance["excitation.peak"]["spearman"] > 0.99  # monotone in the peak: rank correlation 1
+
+
+@pytest.mark.slow  # ifdm on a T1 / 20 pulse: ~10 s (its step resolves the pulse)
+def test_ifdm_on_the_shortest_pulse_is_marked_beyond_a_tight_requirement():
+    """ifdm at its defaults on a pulse of T1 / 20: its critical peak 0.9 % above the exact modal one (its root
+    stress low), marked at a 0.5 % requirement and not at the default 1 %."""
+    from crossval.compare import with_requirement
+
+    pulse = scenario.load("shock_half_sine")
+    t1 = dbc.first_period(pulse)
+    ifdm = dbc.damage_boundary(with_requirement(pulse, {"root_stress": 0.005}), "ifdm", durations=[t1 / 20])
+    (point, deviation), = ifdm.beyond_requirement()
+    assert point.duration == t1 / 20 and 0.005 < deviation < 0.01, ifdm.deviations()
+    ifdm.requirement = 0.01
+    assert not ifdm.beyond_requirement()
+
+
+def test_a_boundary_point_off_the_exact_one_by_more_than_the_requirement_is_marked():
+    """The CLI marks fem's 2.9e-4 at T1 / 20 (its mesh's error on the higher modes, test above) at a 0.01 %
+    requirement, in its JSON and its text, and nothing at the default 1 %."""
+    from conftest import cli
+
+    pulse = scenario.load("shock_half_sine")  # a shock machine: no cushion check to run
+    t1 = dbc.first_period(pulse)
+    args = ("dbc", "shock_half_sine", "--engines", "fem", "--durations", f"{t1 / 20:.8g},{t1 / 10:.8g}")
+    data = json.loads(cli(*args, "--require", "root_stress=0.01%", "--json").stdout)["boundaries"][0]
+    assert data["requirement"] == pytest.approx(1e-4) and 1e-4 < data["deviations_from_exact"][0] < 5e-4, data
+    assert len(data["beyond_requirement_s"]) >= 1
+    out = cli(*args, "--require", "root_stress=0.01%")
+    assert out.returncode == 0 and "WARNING: fem's critical peak is further from the exact modal boundary" in out.stdout
+    assert "WARNING" not in cli(*args).stdout

@@ -477,10 +477,13 @@ def _damage_boundary_markdown(boundaries, checks, figure_name: str) -> str:
         runs = sum(p.evaluations for p in b.points)
         rows.append([f"`{b.engine}`", b.version, f"`{settings_text(_short(b.settings))}`",
                      f"{b.critical_acceleration:.1f} ({b.critical_acceleration / 9.80665:.1f} g)",
-                     f"{b.critical_velocity_change:.3f}", _pct(worst), f"{runs} runs, {b.wall_time_s:.1f} s",
-                     "; ".join(b.failures) or "–"])
+                     f"{b.critical_velocity_change:.3f}", _pct(worst),
+                     ", ".join(f"{p.duration / b.first_period:.3g} T1 ({100 * d:+.1f} %)"
+                               for p, d in b.beyond_requirement()) or "none",
+                     f"{runs} runs, {b.wall_time_s:.1f} s", "; ".join(b.failures) or "–"])
     out.append(markdown_table(["engine", "version", "settings", "critical acceleration, longest pulse [m/s²]",
                                "critical velocity change, shortest pulse [m/s]", "worst |diff| from exact modes",
+                               f"**beyond the requirement** ({100 * first.requirement:g} % of the exact peak)",
                                "cost", "failures"], rows))
     out.append("\nSettings: the reference at its defaults; each simulator at its cheapest settings that met 1 % on "
                "the three peaks over the quick envelope of drops (the table above), else its defaults.\n")
@@ -495,7 +498,9 @@ def _damage_boundary_markdown(boundaries, checks, figure_name: str) -> str:
         for c in checks:
             verdict = ("agree" if c.agree else "**disagree**")
             rows.append([c.scenario, f"{c.pulse_peak:.1f}", f"{c.pulse_duration * 1e3:.2f}",
-                         f"{c.velocity_change:.3f}", f"{c.critical_peak:.1f}", f"{100 * c.textbook_margin:+.1f} %",
+                         f"{c.velocity_change:.3f}", f"{c.critical_peak:.1f}" + (
+                             f" (**{100 * c.boundary_deviation:+.1f} % from the exact modal one**)"
+                             if c.beyond_requirement else ""), f"{100 * c.textbook_margin:+.1f} %",
                          f"{c.direct_stress / 1e6:.1f}", f"{100 * c.direct_margin:+.1f} %",
                          f"{c.equivalent_stress / 1e6:.1f}",
                          (f"**{100 * c.textbook_error:+.1f} %**" if c.textbook_error < 0

@@ -43,6 +43,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .. import engines
+from ..compare import DEFAULT_REQUIREMENT_REL, requirement_for
 from ..errors import CrossvalError
 from ..reference import modes
 from ..result import jsonable
@@ -89,10 +90,25 @@ class DamageBoundary:
     closed_form: dict  #: the asymptotes and the exact modal boundary at the same durations (undamped)
     wall_time_s: float
     failures: list[str] = field(default_factory=list)
+    #: the user's requirement on the root stress (relative): a critical peak further than this from the exact
+    #: modal one is marked, the boundary there not accurate enough for the decision it draws
+    requirement: float = DEFAULT_REQUIREMENT_REL
 
     @property
     def found(self) -> list[BoundaryPoint]:
         return [p for p in self.points if not p.failure]
+
+    def deviations(self) -> list[float]:
+        """Per point, ``A_c / A_c,exact - 1`` against the exact modal boundary (nan where a point failed, and
+        everywhere on a damped beam: the closed form is undamped)."""
+        exact = self.closed_form.get("peaks", [])
+        if not self.closed_form.get("undamped", False) or len(exact) != len(self.points):
+            return [math.nan] * len(self.points)
+        return [p.peak / e - 1.0 if not p.failure else math.nan for p, e in zip(self.points, exact)]
+
+    def beyond_requirement(self) -> list[tuple[BoundaryPoint, float]]:
+        """(point, deviation) where the critical peak is further from the exact one than the requirement."""
+        return [(p, d) for p, d in zip(self.points, self.deviations()) if abs(d) > self.requirement]
 
     @property
     def critical_acceleration(self) -> float:
@@ -121,7 +137,9 @@ class DamageBoundary:
                          "critical_acceleration": self.critical_acceleration,
                          "critical_velocity_change": self.critical_velocity_change,
                          "closed_form": self.closed_form, "points": [asdict(p) for p in self.points],
-                         "wall_time_s": self.wall_time_s, "failures": self.failures})
+                         "wall_time_s": self.wall_time_s, "failures": self.failures,
+                         "requirement": self.requirement, "deviations_from_exact": self.deviations(),
+                         "beyond_requirement_s": [p.duration for p, _ in self.beyond_requirement()]})
 
 
 def first_period(scn: Scenario) -> float:
@@ -240,8 +258,9 @@ def damage_boundary(scn: Scenario, engine: str = REFERENCE_ENGINE, settings: Map
     closed = {**closed_form_asymptotes(scn.beam, allowable),
               "modes": CLOSED_FORM_MODES, "undamped": scn.beam.damping_ratio == 0.0,
               "peaks": closed_form_boundary(scn.beam, allowable, durations).tolist()}
+    requirement = requirement_for("root_stress", scn.acceptance).rel
     return DamageBoundary(scn.name, engine, jsonable(resolved), engine_version(engine), allowable,
-                          first_period(scn), points, closed, time.perf_counter() - start, failures)
+                          first_period(scn), points, closed, time.perf_counter() - start, failures, requirement)
 
 
 # ============================================================================================== cushion check
@@ -260,6 +279,18 @@ class CushionCheck:
     direct_stress: float  #: peak |root stress| of the drop itself [Pa]
     allowable: float
     complete: bool  #: the pulse ended inside the window
+    exact_critical_peak: float = math.nan  #: the exact modal A_c at that duration (nan on a damped beam)
+    requirement: float = DEFAULT_REQUIREMENT_REL  #: the user's requirement on the root stress (relative)
+
+    @property
+    def boundary_deviation(self) -> float:
+        """The engine's critical peak against the exact modal one, minus 1."""
+        return self.critical_peak / self.exact_critical_peak - 1.0
+
+    @property
+    def beyond_requirement(self) -> bool:
+        """The engine's boundary at this duration is further from the exact one than the requirement."""
+        return abs(self.boundary_deviation) > self.requirement
 
     @property
     def direct_margin(self) -> float:
@@ -276,7 +307,8 @@ class CushionCheck:
 
     def to_json(self) -> dict:
         return jsonable({**asdict(self), "direct_margin": self.direct_margin, "agree": self.agree,
-                         "textbook_error": self.textbook_error})
+                         "textbook_error": self.textbook_error, "boundary_deviation": self.boundary_deviation,
+                         "beyond_requirement": self.beyond_requirement})
 
 
 def cushion_check(drop: Scenario, history, engine: str = REFERENCE_ENGINE,
@@ -292,6 +324,9 @@ def cushion_check(drop: Scenario, history, engine: str = REFERENCE_ENGINE,
     peak, duration = abs(half_sine.peak), half_sine.duration
     point = critical_peak(drop, engine, duration, settings)
     equivalent = engines.get(engine).run(pulse_scenario(drop, peak, duration), settings).peak("root_stress").abs
+    exact = (float(closed_form_boundary(drop.beam, drop.beam.allowable_stress, [duration])[0])
+             if drop.beam.damping_ratio == 0.0 else math.nan)
     return CushionCheck(drop.name, engine, peak, duration, abs(pulse.velocity_change), point.peak,
                         point.peak / peak - 1.0, equivalent, history.peak("root_stress").abs,
-                        drop.beam.allowable_stress, pulse.complete)
+                        drop.beam.allowable_stress, pulse.complete, exact,
+                        requirement_for("root_stress", drop.acceptance).rel)
