@@ -316,8 +316,11 @@ def stress_decisions(scenario, results: Mapping[str, TimeHistory]) -> list[Stres
     requirement = requirement_for("root_stress", getattr(scenario, "acceptance", None)).rel
     out = []
     for name, result in results.items():
+        if not result.provides("root_stress"):
+            continue  # an engine without the stress channel has no answer to give
         reference = engines.reference_for(name)
         ref = results.get(reference)
+        ref = ref if ref is not None and ref.provides("root_stress") else None
         out.append(StressDecision(name, float(result.peak("root_stress").abs), float(scenario.beam.allowable_stress),
                                   reference, float(ref.peak("root_stress").abs) if ref is not None else math.nan,
                                   requirement))

@@ -86,7 +86,7 @@ def result_warnings(engine, scenario, result, large_rotation_reference=None) -> 
         if not low <= value <= high:
             out.append(ValidityWarning(
                 "outside-validated-range", name,
-                f"{key} = {value:.4g} is outside [{low:.4g}, {high:.4g}], where this engine's defaults were shown "
+                f"{key} = {value:.4g} is outside [{low:.4g}, {high:.4g}], where the engine's defaults were shown "
                 "to converge; run `crossval converge` on this scenario before trusting the defaults",
                 value, high if value > high else low))
     out += engine.validity_warnings(scenario, dict(result.settings), result)

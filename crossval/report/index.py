@@ -10,6 +10,7 @@ import numpy as np
 from ..compare import stress_decisions
 from ..engines import REFERENCES
 from ..result import COMPARED, settings_text
+from .scenario_page import grouped_warnings
 from .render import LABEL, VERDICT, claim_text, markdown_table, pair_verdict, percent
 
 LINEAR, LARGE = REFERENCES["linear"], REFERENCES["large-rotation"]
@@ -216,10 +217,12 @@ def index_markdown(runset) -> str:
     out.append(markdown_table(["scenario", *[LABEL[c] for c in COMPARED]], rows) if rows
                else f"Not measured: `{LARGE}` did not run.\n")
     out.append(drift_markdown(runset))
-    warnings = [(name, w) for name, runs in runset.runs.items() for w in runs.warnings]
+    warnings = [(name, key, names) for name, runs in runset.runs.items()
+                for key, names in grouped_warnings(runs.warnings)]
     if warnings:
         out.append("\n## Validity warnings (read these verdicts with care)\n\n")
-        out.append("".join(f"- [{name}]({name}.md) `{w.engine}` [{w.code}]: {w.message}\n" for name, w in warnings))
+        out.append("".join(f"- [{name}]({name}.md) " + ", ".join(f"`{e}`" for e in names) + f" [{code}]: {message}\n"
+                           for name, (code, message), names in warnings))
     out.append(f"\n## Allowable stress per case, `{LINEAR}`\n")
     rows = []
     for name, runs in runset.runs.items():

@@ -12,7 +12,7 @@ from ..engines import PAPER_REFERENCE
 from ..io import atomic_write_text
 from ..reference.modes import PAPER_TABLE3_HZ
 from ..result import COMPARED, settings_text
-from .render import DISPLAY, LABEL, engine_style, markdown_table, percent, pyplot, save_figure, thin
+from .render import SI_DISPLAY, LABEL, engine_style, markdown_table, percent, pyplot, save_figure, thin
 
 
 def paper_page(runset, folder: Path, figures: Path) -> list[Path]:
@@ -109,7 +109,8 @@ def paper_page(runset, folder: Path, figures: Path) -> list[Path]:
             s = r.scenario
             stress = ref.peak("root_stress").abs
             param = f"{s.beam.tip_mass:g} kg" if key == "tip" else f"{s.cushion.e / 1e6:g} N/cm³"
-            rows.append([param] + [f"{ref.peak(c).abs * DISPLAY[c][0]:.5g} {DISPLAY[c][1]}" for c in COMPARED]
+            rows.append([param] + [f"{ref.peak(c).abs * SI_DISPLAY[c][0]:.5g} {SI_DISPLAY[c][1]}"
+                                   for c in COMPARED]
                         + [f"**exceeds {s.beam.allowable_stress / 1e6:g} MPa**" if stress > s.beam.allowable_stress
                            else f"below {s.beam.allowable_stress / 1e6:g} MPa"])
         out.append(markdown_table(["case", *[f"peak {LABEL[c]} ({PAPER_REFERENCE})" for c in COMPARED],
@@ -149,7 +150,7 @@ def _overlay_figure(results: dict, path: Path, title: str, runset) -> None:
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, channel in zip(axes, COMPARED):
-        scale, unit = DISPLAY[channel]
+        scale, unit = SI_DISPLAY[channel]
         for engine, result in results.items():
             color, style = engine_style(engine, runset.capabilities.get(engine), list(runset.engines))
             t, y = thin(result.time, result[channel])
@@ -170,7 +171,7 @@ def _sweep_figure(cases, param, key, path: Path, runset) -> None:
     xscale = 1e3 if key == "tip" else 1e-6
     xlabel = "tip mass [g]" if key == "tip" else "cushion e [N/cm³]"
     for col, channel in enumerate(COMPARED):
-        scale, unit = DISPLAY[channel]
+        scale, unit = SI_DISPLAY[channel]
         ax = axes[0, col]
         for r, v in zip(cases, values):
             if r.reference is not None:

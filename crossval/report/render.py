@@ -9,10 +9,13 @@ from pathlib import Path
 from ..io import atomic_write_bytes
 
 #: display scale and unit per channel
+#: (scale, unit) of each channel on the scenario pages: accelerations in g, as packaging practice reads them
 DISPLAY = {
-    "main_disp": (1e3, "mm"), "main_acc": (1.0, "m/s²"), "tip_rel_disp": (1e3, "mm"),
-    "tip_rel_acc": (1.0, "m/s²"), "root_stress": (1e-6, "MPa"),
+    "main_disp": (1e3, "mm"), "main_acc": (1 / 9.80665, "g"), "tip_rel_disp": (1e3, "mm"),
+    "tip_rel_acc": (1 / 9.80665, "g"), "root_stress": (1e-6, "MPa"),
 }
+#: the paper's units (its tables and figures give accelerations in m/s²): the paper page
+SI_DISPLAY = {**DISPLAY, "main_acc": (1.0, "m/s²"), "tip_rel_acc": (1.0, "m/s²")}
 LABEL = {
     "main_disp": "main-body displacement", "main_acc": "main-body acceleration",
     "tip_rel_disp": "tip relative displacement", "tip_rel_acc": "tip relative acceleration",
@@ -60,7 +63,7 @@ def pyplot():
 def save_figure(fig, path: Path) -> Path:
     """Write ``fig`` as PNG atomically (no timestamp in the metadata) and close it."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
+    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None}, bbox_inches="tight")
     pyplot().close(fig)
     atomic_write_bytes(path, buffer.getvalue())
     return path

@@ -23,8 +23,8 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
     out = [f"# {scn.name}\n\n{scn.description}\n\nScenario file: `{Path(scn.source).name}`"
            + (f" · excitation: {scn.excitation.kind}\n" if scn.excitation.prescribed else
               f" · contact: {scn.cushion.contact} · coupling: {scn.coupling}\n")]
-    for w in runs.warnings:
-        out.append(f"\n> **Validity ({w.code}, `{w.engine}`):** {w.message}.\n")
+    for (code, message), names in grouped_warnings(runs.warnings):
+        out.append(f"\n> **Validity ({code}, " + ", ".join(f"`{e}`" for e in names) + f"):** {message}.\n")
     out.append("\n## Parameters\n")
     excitation = scn.excitation
     if excitation.prescribed:  # a shock machine: the main body's motion is given, the cushion and height unused
@@ -90,6 +90,15 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
     page = folder / f"{scn.name}.md"
     atomic_write_text(page, "".join(out))
     return written + [page]
+
+
+def grouped_warnings(warnings) -> list[tuple[tuple[str, str], list[str]]]:
+    """((code, message), engines) per distinct warning, in first-seen order: a warning every engine shares is
+    shown once, with the engines it concerns."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for w in warnings:
+        groups.setdefault((w.code, w.message), []).append(w.engine)
+    return list(groups.items())
 
 
 def decisions_markdown(runs) -> str:
@@ -283,11 +292,14 @@ def _history_figure(runs, path: Path, capabilities: dict, order) -> bool:
         ax_diff.set_ylabel(f"difference [{unit}]")
         ax_signal.grid(alpha=0.3)
         ax_diff.grid(alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
-    if runs.comparisons:
-        axes[0, 1].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time after contact [ms]")
     axes[-1, 1].set_xlabel("time after contact [ms]")
+    # the legends below the panels, outside the data: left the engines, right each difference and its reference
+    for column, title in ((0, "engine"), (1, "difference (shaded: the requirement's band)")):
+        handles, labels = axes[0, column].get_legend_handles_labels()
+        if handles:
+            axes[-1, column].legend(handles, labels, title=title, fontsize=7, title_fontsize=7, ncol=3,
+                                    loc="upper center", bbox_to_anchor=(0.5, -0.32), frameon=False)
     fig.suptitle(f"{runs.scenario.name}: engines and their differences from their references")
     fig.tight_layout()
     save_figure(fig, path)
@@ -339,10 +351,10 @@ def _shock(runs, figure_name: str) -> str:
     rows = []
     for engine, spectra in runs.spectra.items():
         top = {c: float(np.max(s.maximax)) for c, s in spectra.items()}
-        rows.append([f"`{engine}`", f"{top['main_acc']:.4g}", f"{top['tip_abs_acc']:.4g}",
+        rows.append([f"`{engine}`", f"{top['main_acc'] / 9.80665:.4g}", f"{top['tip_abs_acc'] / 9.80665:.4g}",
                      percent(_srs_difference(runs, engine, "main_acc")),
                      percent(_srs_difference(runs, engine, "tip_abs_acc"))])
-    out.append(markdown_table(["engine", "peak SRS, main body [m/s²]", "peak SRS, tip [m/s²]",
+    out.append(markdown_table(["engine", "peak SRS, main body [g]", "peak SRS, tip [g]",
                                "difference, main body", "difference, tip"], rows))
     pulse = runs.pulse
     if pulse is not None:
@@ -357,17 +369,38 @@ def _shock(runs, figure_name: str) -> str:
 
 
 def _srs_figure(runs, path: Path, capabilities: dict, order) -> None:
+    """Top: each engine's SRS in g; bottom: its ratio to the SRS of the reference of its kinematics, minus 1, over
+    the frequencies both resolve (the engines keyed by the same colour and line)."""
+    from .. import engines as registry
+
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    for ax, channel, title in zip(axes, ("main_acc", "tip_abs_acc"), ("main body", "tip (absolute)")):
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.4), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for column, channel, title in ((0, "main_acc", "main body"), (1, "tip_abs_acc", "tip (absolute)")):
+        ax, ax_diff = axes[0, column], axes[1, column]
         for engine, spectra in runs.spectra.items():
             color, style = engine_style(engine, capabilities.get(engine), order)
             spectrum = spectra[channel]
-            ax.loglog(spectrum.frequencies, spectrum.maximax, linestyle=style, color=color, lw=1.1, label=engine)
-        ax.set_xlabel("natural frequency [Hz]")
-        ax.set_ylabel("maximax acceleration [m/s²]")
+            ax.loglog(spectrum.frequencies, spectrum.maximax / 9.80665, linestyle=style, color=color, lw=1.1,
+                      label=engine)
+            reference = registry.REFERENCES[registry.get(engine).CAPABILITIES.kinematics]
+            theirs = runs.spectra.get(reference, {}).get(channel)
+            if theirs is not None and engine != reference:
+                ok = spectrum.accurate & theirs.accurate
+                ax_diff.semilogx(spectrum.frequencies[ok], 100 * (spectrum.maximax[ok] / theirs.maximax[ok] - 1),
+                                 linestyle=style, color=color, lw=1.0, label=f"{engine} / {reference} − 1")
+        ax.set_ylabel("maximax acceleration [g]")
         ax.set_title(f"SRS (Q = 10), {title}")
-        ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7)
+        ax_diff.axhline(0.0, color="k", lw=0.6)
+        ax_diff.set_ylabel("difference [%]")
+        ax_diff.set_xlabel("natural frequency [Hz]")
+        for a in (ax, ax_diff):
+            a.grid(alpha=0.3, which="both")
+    # the legends below the panels, outside the data: the engines (left), the differences (right)
+    for column, source, title in ((0, axes[0, 0], "engine"), (1, axes[1, 0], "difference from the reference of "
+                                                                             "its kinematics")):
+        handles, labels = source.get_legend_handles_labels()
+        if handles:
+            axes[1, column].legend(handles, labels, title=title, fontsize=7, title_fontsize=7, ncol=3,
+                                   loc="upper center", bbox_to_anchor=(0.5, -0.3), frameon=False)
     fig.tight_layout()
     save_figure(fig, path)
