@@ -5,16 +5,43 @@ and step coarsened together from the settings actually used, :meth:`Engine.refin
 order; the peak magnitude of every channel is computed at each level and :func:`crossval.verification.gci` turns
 the three into ``u_num`` of the finest, which is the value the comparisons use. The coarser levels cost less than
 the run itself (ratios >= 1.5 in mesh and step: at most (1/1.5)^2 + (1/1.5)^4 ~ 0.64 of it).
+
+The GCI is taken of the peaks between samples (:func:`vertex_peak`) and the finest run's sampling deficit is added
+(:func:`peak_uncertainty`); the engine's ``PEAK_REL_FLOOR`` is the floor. Effectivity measured against exact
+answers: docs/physics.md, "Effectivity of u_num", and tests/test_effectivity.py.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
+
+import numpy as np
 
 from . import engines
 from .result import TimeHistory
 from .scenario import Scenario
 from .verification import NumericalUncertainty, gci, spacing_ratios
+
+
+def vertex_peak(time, values) -> float:
+    """Largest ``|values|`` between the samples: the vertex of the parabola through the largest sample and its two
+    neighbours (the sampled maximum itself at an end of the window or where the three are not concave).
+
+    The sampled maximum lies below the continuous one by up to ``|phi''| h^2 / 8``, and where in ``[0, h^2 / 8]``
+    depends on the peak's phase on the sample grid: not a smooth function of the step, so it scatters a refinement
+    sequence of sampled peaks (measured: it was the larger part of the fem peaks' error in 7 of 18 pulse cases,
+    docs/physics.md). The vertex removes it to O(h^3).
+    """
+    y = np.abs(np.asarray(values, dtype=float))
+    i = int(np.argmax(y))
+    if i == 0 or i == y.size - 1:
+        return float(y[i])
+    t = np.asarray(time, dtype=float)[i - 1:i + 2] - float(time[i])
+    a, b, _ = np.linalg.solve(np.vander(t, 3), y[i - 1:i + 2])
+    if not a < 0:
+        return float(y[i])
+    return float(max(y[i], y[i] - b * b / (4 * a)))
 
 
 def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mapping[str, Any] | None = None,
@@ -29,11 +56,30 @@ def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mappin
     runs = [fine if fine is not None else engine.run(scenario, levels[0][0])]
     runs += [engine.run(scenario, level) for level, _ in levels[1:]]
     ratios = spacing_ratios([h for _, h in levels])
+    rel_floor = getattr(engine, "PEAK_REL_FLOOR", 1e-12)
     out = {}
     for channel in runs[0].channels:
-        values = [run.peak(channel).abs for run in runs]
-        out[channel] = gci(values, ratios, engine.FORMAL_ORDER)
+        out[channel] = peak_uncertainty(runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)
     return out
+
+
+def peak_uncertainty(runs, channel: str, ratios, formal_order: float, rel_floor: float = 1e-12) -> NumericalUncertainty:
+    """u_num of the finest run's sampled peak magnitude of ``channel`` from three runs, fine to coarse.
+
+    The GCI is taken of the between-sample peaks (:func:`vertex_peak`), whose sequence the sampling phase does not
+    scatter, with the coarse-pair bound on (:func:`crossval.verification.gci`); the finest run's known sampling
+    deficit ``|vertex - sampled|`` is added, so ``u`` is that of the sampled peak the comparisons use (``value``).
+    ``values`` and ``extrapolated`` are those of the vertex peaks.
+    """
+    sampled = runs[0].peak(channel).abs
+    vertices = [vertex_peak(run.time, run.channels[channel]) for run in runs]
+    res = gci(vertices, ratios, formal_order, rel_floor=rel_floor, coarse_bound=True)
+    deficit = abs(vertices[0] - sampled)
+    u = res.u + deficit
+    note = res.note
+    if deficit > 0:
+        note = "; ".join(([note] if note else []) + [f"plus the sampling deficit {deficit:.3g} of the finest peak"])
+    return dataclasses.replace(res, value=sampled, u=u, u_rel=u / sampled if sampled else float("inf"), note=note)
 
 
 def uncertainty_json(uncertainty: Mapping[str, NumericalUncertainty]) -> dict[str, Any]:

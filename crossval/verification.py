@@ -57,6 +57,14 @@ is never reported below ``floor``):
     ``R >= ln r21 / ln r32`` (or only ``|e32| <= floor``): ``u = fallback_factor * max(|e21|, |e32|)``,
     flagged ``valid = False``: it is not an estimate of anything.
 
+``asymptotic`` (a field of the result) is True only for ``GCI`` (observed order trusted) and the round-off
+floor: the two cases in which ``u`` is an *estimate*.  Every other method gives a *bound* (the note says so),
+whose effectivity ``u / |error|`` is not established: measured on the references' peaks against exact answers it
+ranges from 1.1 to several hundred (docs/physics.md, "Effectivity of u_num").  With ``coarse_bound`` (used by
+``crossval.uncertainty``) a sequence whose observed order is above the band is also bounded by the coarse pair
+at the formal order, ``Fs |e32| / ((r32^pf - 1) r21^pf)``: a fine difference small by accident no longer makes
+``u`` unsafe (measured u / |error| = 0.14 before).
+
 A verdict is pass, fail or undecidable by where ``|error| +- u`` lies against the band: see :func:`judge`.
 """
 
@@ -97,10 +105,15 @@ class NumericalUncertainty:
     safety_factor: float  #: Fs actually applied
     u: float  #: absolute uncertainty, GCI * |phi1|
     u_rel: float  #: u / |phi1|, the fine-grid GCI
-    method: str  #: how u was obtained: "GCI", "GCI fallback", "half-range", "largest difference", "noise floor"
+    method: str  #: how u was obtained: "GCI", "GCI fallback[, coarse pair]", "half-range", "largest difference",
+    #: "noise floor"
     floor: float  #: the noise floor in force (absolute)
     valid: bool  #: False when u bounds nothing (divergent, growing oscillation)
     note: str = ""  #: why a fallback or flag applies
+    #: True only when u is an *estimate* (observed order trusted, "GCI", or round-off); False when it is a bound
+    #: from a sequence outside the asymptotic range (fallback, half-range, largest difference), whose effectivity
+    #: u / |error| is not established (measured 0.1-900 on the references' peaks, docs/physics.md)
+    asymptotic: bool = True
 
     @property
     def interval(self) -> tuple[float, float]:
@@ -112,7 +125,7 @@ class NumericalUncertainty:
         head = f"{_sci(self.value, 4)} ± {_sci(self.u, 1)}"
         if self.method == "GCI":
             how = f"GCI, p = {self.order_used:.3g}"
-        elif self.method == "GCI fallback":
+        elif self.method.startswith("GCI fallback"):
             how = (f"GCI Fs = {self.safety_factor:g}, p = {self.order_used:.3g} "
                    f"(observed {self.observed_order:.3g}, formal {self.formal_order:g})")
         elif self.method == "half-range":
@@ -172,7 +185,8 @@ def spacing_ratios(h) -> tuple[float, float]:
 
 
 def gci(values, ratios, formal_order: float, noise_floor: float = 0.0, safety_factor: float = 1.25, *,
-        rel_floor: float = 1e-12, order_band: float = 0.1, fallback_factor: float = 3.0) -> NumericalUncertainty:
+        rel_floor: float = 1e-12, order_band: float = 0.1, fallback_factor: float = 3.0,
+        coarse_bound: bool = False) -> NumericalUncertainty:
     """Grid convergence index of the finest of three solutions (Celik et al. 2008, Roache 1998).
 
     See the module docstring for the formulas and for what is done in each kind of convergence.
@@ -196,6 +210,13 @@ def gci(values, ratios, formal_order: float, noise_floor: float = 0.0, safety_fa
         Largest ``|p_obs - p_formal| / p_formal`` for which the observed order is trusted.
     fallback_factor : float, optional
         Fs otherwise, and for the oscillatory and divergent bounds (Roache: 3).
+    coarse_bound : bool, optional
+        When the observed order is *above* the band (the fine difference smaller than the formal order allows
+        from the coarse one), also bound the fine solution's error by the coarse pair's difference carried to
+        the fine level at the formal order, ``Fs |e32| / ((r32^pf - 1) r21^pf)``, and use the larger.  A fine
+        difference that is small by accident (two error sources of opposite sign, the peak's phase on the
+        sample grid) then does not make u small: measured on the references' peaks, where the plain fallback
+        gave u / |error| = 0.14 (docs/physics.md, "Effectivity of u_num").
 
     Returns
     -------
@@ -231,12 +252,15 @@ def gci(values, ratios, formal_order: float, noise_floor: float = 0.0, safety_fa
         if u < floor:
             notes.append("u raised to the noise floor")
             u = floor
+        asymptotic = method in ("GCI", "noise floor")
+        if not asymptotic:
+            notes.append("not in the asymptotic range: u is a bound, not an estimate")
         u_rel = u / abs(phi1) if phi1 != 0 else (math.inf if u > 0 else 0.0)
         return NumericalUncertainty(
             value=phi1, values=(phi1, phi2, phi3), extrapolated=ext, observed_order=p_obs, order_used=p_used,
             formal_order=float(formal_order), ratio_21=r21, ratio_32=r32, convergence_ratio=R, kind=kind,
             safety_factor=fs, u=u, u_rel=u_rel, method=method, floor=floor, valid=valid,
-            note="; ".join(([note] if note else []) + notes))
+            note="; ".join(([note] if note else []) + notes), asymptotic=asymptotic)
 
     small21, small32 = abs(e21) <= floor, abs(e32) <= floor
     if small21 and small32:
@@ -263,6 +287,12 @@ def gci(values, ratios, formal_order: float, noise_floor: float = 0.0, safety_fa
         note = (f"observed order {p_obs:.4g} outside {100 * order_band:g} % of the formal {formal_order:g}: "
                 f"Fs = {fallback_factor:g}, p = {p_used:.4g}")
     u = fs * abs(e21) / math.expm1(p_used * math.log(r21))
+    if coarse_bound and p_obs > (1 + order_band) * formal_order:
+        pf = float(formal_order)
+        from_coarse = fs * abs(e32) / (math.expm1(pf * math.log(r32)) * math.exp(pf * math.log(r21)))
+        if from_coarse > u:
+            u, method = from_coarse, "GCI fallback, coarse pair"
+            note += f"; bounded by the coarse pair at the formal order (fine pair {abs(e21):.3g} looks superconvergent)"
     return result("monotone", u, method, fs, True, p_obs=p_obs, p_used=p_used, ext=ext, note=note)
 
 

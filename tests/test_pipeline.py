@@ -61,7 +61,7 @@ def test_failed_engine_is_reported_and_the_rest_goes_on(quick_report):
     page = (folder / "broken_ifdm.md").read_text()
     assert "settings refused" in page or "failed" in page
     # fem still ran on the broken scenario, and the baseline comparison is complete
-    assert re.search(r"\| `fem` \| [-0-9.]+ ± [-0-9.e]+ mm @", page)  # value ± its numerical uncertainty
+    assert re.search(r"\| `fem` \| [-0-9.]+ ± ≤?[-0-9.e]+ mm ", page)  # value ± its numerical uncertainty
     index = (folder / "index.md").read_text()
     assert "**FAILED**" in index and re.search(r"hao_chen_2015.*`ifdm`.* pass", index)
 

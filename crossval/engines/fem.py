@@ -106,6 +106,10 @@ class FemEngine(Engine):
 
     #: the cushion force's first-order hold is second order in dt; Hermite elements are fourth order in the peaks
     FORMAL_ORDER = 2.0
+    #: relative level below which differences of the peaks between refinement levels are noise (u_num's floor):
+    #: measured on half-sine pulses against the exact modes (tests/test_effectivity.py), the peaks' errors stop
+    #: falling systematically at 3e-7 - 7e-7 (root stress of 5 and 20 T1 pulses: 3.8e-7 at both 16 and 10 elements)
+    PEAK_REL_FLOOR = 1e-6
 
     def refinement_levels(self, scenario, settings):
         """16 -> 10 -> 6 elements (ratios >= 1.5) with the step coarsened by the same ratios."""

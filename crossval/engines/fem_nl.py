@@ -34,6 +34,9 @@ class FemNlEngine(Engine):
     CAPABILITIES = Capabilities("large-rotation", reference=True)
     BENCH_TARGET_S = 1.0
     FORMAL_ORDER = 2.0  # the remainder's first-order hold is second order in dt; the elements converge faster
+    #: u_num's relative floor: as fem's (the peaks' errors on the exact pulses stop falling at 4e-7 - 6e-7,
+    #: tests/test_effectivity.py), and Newton's tolerance moves the peaks by up to 1.2e-6 (solver docstring)
+    PEAK_REL_FLOOR = 1e-6
     #: the defaults were shown to converge (1e-4 of a refined run) on the shipped scenarios (the FR-4 strip's L / (h/2)
     #: is 100), a 0.5 kg tip mass, no tip mass and the aluminium large-deflection case (tests/test_fem_nl.py)
     VALIDATED = {"tip_mass_ratio": (0.0, 23.0), "slenderness": (33.0, 100.1), "frequency_ratio": (2.3, 16.1)}

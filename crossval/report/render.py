@@ -100,7 +100,11 @@ def engine_style(name: str, capabilities=None, order=()) -> tuple:
 
 
 def with_uncertainty(value: float, u, scale: float, unit: str) -> str:
-    """``value ± u unit`` in display units (``u`` a NumericalUncertainty or None)."""
+    """``value ± u unit`` in display units (``u`` a NumericalUncertainty or None); ``± ≤u`` with "(bound)" where the
+    three levels are not in the asymptotic range, so u bounds the error without estimating it (docs/physics.md,
+    "Effectivity of u_num")."""
     if u is None:
         return f"{value * scale:.6g} {unit}"
+    if not getattr(u, "asymptotic", True):
+        return f"{value * scale:.6g} ± ≤{u.u * scale:.2g} {unit} (bound)"
     return f"{value * scale:.6g} ± {u.u * scale:.2g} {unit}"

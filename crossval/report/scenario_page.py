@@ -127,7 +127,9 @@ def _extrema(runs) -> str:
     out = ["\n## Table 1: extrema (largest absolute value, signed) and their times\n\n"
            "A reference value reads `value ± u_num`: its numerical uncertainty from three systematically refined "
            "runs (grid convergence index, Roache's safety factor 1.25, or 3 where the observed order is off the "
-           "formal one).\n\n"]
+           "formal one; of the peaks between samples, plus the finest run's sampling deficit). `± ≤u (bound)`: the three "
+           "runs are not in the asymptotic range, so u bounds the error without estimating it (measured 2 to 350 "
+           "times the actual error on exact cases, docs/physics.md, \"Effectivity of u_num\").\n\n"]
     rows = []
     for engine, outcome in runs.outcomes.items():
         if not outcome.ok:
