@@ -153,6 +153,19 @@ def test_flex_refuses_an_unstable_step(baseline):
     engine.resolve_settings(baseline, {"timestep": 0.95 * limit})
 
 
+def test_flex_names_the_explicit_damping_when_its_step_is_past_the_limit():
+    """A thin damped tube (held-out product, tests/test_held_out.py): the stiffness-proportional damping of the top
+    bending mode sets the automatic step 91 times below the undamped one, 2.5e7 steps over 0.12 s; the refusal says
+    why and how (fewer segments, --max-steps), not "use a larger step", which would diverge."""
+    import twin_scenarios as products
+
+    damped = products.foam_tube_product(damping=20.0, damping_ratio=0.02, duration=0.12)
+    with pytest.raises(SettingsError, match="integrates the flex damping explicitly.*fewer mujoco-flex.segments"):
+        FlexEngine().resolve_settings(damped, {})
+    undamped = damped.with_overrides({"beam.damping_ratio": 0.0})
+    FlexEngine().resolve_settings(undamped, {})  # the same product undamped is well inside the limit
+
+
 def test_flex_declarations():
     engine = FlexEngine()
     assert engine.CAPABILITIES.kinematics == "large-rotation" and engine.CAPABILITIES.modes

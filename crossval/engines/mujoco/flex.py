@@ -448,7 +448,26 @@ class FlexEngine(MujocoBase):
                     f"mujoco-flex.timestep = {settings['timestep']:.3g} s is unstable for integrator "
                     f"'{settings['integrator']}' with {settings['segments']} segments: the stability limit is "
                     f"{limit:.3g} s ({what} {frequency:.4g} Hz); lower the step or use fewer segments")
+        else:
+            self._refuse_a_damped_step_past_the_limit(scenario, settings)
         super().validate(scenario, settings)  # the run plan against the step / memory / sample limits
+
+    def _refuse_a_damped_step_past_the_limit(self, scenario: Scenario, settings: dict) -> None:
+        """The automatic step set by the explicit flex damping, past the step limit: a refusal that names the
+        cause and the fixes (a larger step would diverge, which the generic limit's advice would suggest)."""
+        from ..base import LIMITS
+
+        limit, _, what = stability_limit(scenario, settings)
+        steps = scenario.drop.duration / step_plan(scenario, settings)[0]
+        if "damped" not in what or steps <= LIMITS["steps"]:
+            return
+        undamped = stability_limit(scenario.with_overrides({"beam.damping_ratio": 0.0}), settings)[0]
+        raise SettingsError(
+            f"mujoco-flex: MuJoCo integrates the flex damping explicitly, so the beam damping (damping_ratio "
+            f"{scenario.beam.damping_ratio:g}) sets a stable step of {limit:.3g} s, {undamped / limit:.3g} times "
+            f"below the undamped {undamped:.3g} s: {steps:.3g} steps over {scenario.drop.duration:g} s, more than "
+            f"the limit {LIMITS['steps']:.3g}; raise --max-steps, or use fewer mujoco-flex.segments (the damped "
+            f"step grows like segments^-4)")
 
     STEP_SETTING = "timestep"
 
