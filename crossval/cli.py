@@ -358,6 +358,7 @@ def cmd_baseline(args) -> int:
         print(f"wrote {baseline.noise_path()}")
         return 0
     drifted = failed = 0
+    replaced: set[str] = set()
     for scenario_name, engine, outcome in baseline.runs(names, wanted):
         if outcome.unsupported:
             continue  # the engine does not model this scenario: nothing to store or check
@@ -365,7 +366,17 @@ def cmd_baseline(args) -> int:
             print(f"FAILED {scenario_name} {engine}: {outcome.error}")
             failed += 1
             continue
-        drift = baseline.check(outcome.result)
+        try:
+            drift = baseline.check(outcome.result)
+        except baseline.BaselineFileError as exc:  # check: refused (exit 2); update: what replaces it
+            if args.action != "update":
+                raise
+            if str(exc) not in replaced:  # a broken noise.json is named once, not once per pair
+                noise = exc.path == baseline.noise_path()
+                print(f"warning: {exc}" if noise else f"replaced the broken {exc.path}: {exc.problem}")
+                replaced.add(str(exc))
+            baseline.write(outcome.result)
+            continue
         if args.action == "update":
             if not drift.passed:
                 for line in drift.lines():

@@ -380,10 +380,14 @@ def baseline_drift(scn: Scenario, outcome: RunOutcome):
     """A default run of a shipped scenario against its stored baseline (None: nothing stored)."""
     from . import baseline
 
-    if (not outcome.ok or scn.name not in scenario_mod.shipped_scenarios()
-            or baseline.read(outcome.engine, scn.name) is None):
+    if not outcome.ok or scn.name not in scenario_mod.shipped_scenarios():
         return None
-    return baseline.check(outcome.result)
+    try:
+        if baseline.read(outcome.engine, scn.name) is None:
+            return None
+        return baseline.check(outcome.result)
+    except baseline.BaselineFileError as exc:  # a broken stored file is this pair's failure; the run goes on
+        return baseline.Drift(outcome.engine, scn.name, {}, {}, {}, broken=str(exc))
 
 
 def paper_study(runset: RunSet, runnable, quick: bool = False) -> dict:

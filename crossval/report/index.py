@@ -61,7 +61,9 @@ def drift_markdown(runset) -> str:
             failing = [c.channel for c in drift.channels.values() if not c.passed]
             versions = ", ".join(f"{k} {a} → {b}" for k, (a, b) in drift.version_changes.items()) or "same"
             rows.append([f"[{name}]({name}.md)", f"`{engine}`", "ok" if drift.passed else
-                         "**DRIFT**: " + ", ".join(failing),
+                         f"**BROKEN** stored file: {drift.broken}" if drift.broken else
+                         "**DRIFT**: " + ", ".join(failing or drift.absent_channels + drift.vanished_channels
+                                                   or ["window" if drift.window_change else "no channel"]),
                          f"{worst.channel} {worst.relative:.2e}" if worst else "–",
                          f"{worst.tolerance.rtol:.1e}" if worst else "–", versions])
     if not rows:
