@@ -98,6 +98,12 @@ def _requirement_phrase(runset) -> str:
     return "each scenario's own (its page and the verdict table below name it)"
 
 
+def _common_requirement(runset) -> float:
+    """The tightest relative requirement on the compared peaks over every scenario (1 % by default)."""
+    return min((ch.requirement.rel for runs in runset.runs.values() for comp in runs.comparisons.values()
+                for c, ch in comp.channels.items() if c in COMPARED), default=0.01)
+
+
 def answer_markdown(runset) -> str:
     """The first screen: per engine, its verdicts at the requirement over every scenario, its worst error, its
     claims and cost, and the cheapest settings the envelope study found; then the engine x scenario matrix."""
@@ -106,6 +112,10 @@ def answer_markdown(runset) -> str:
     out = [f"## The answer\n\nRequirement: {_requirement_phrase(runset)} (the user's: `[acceptance]` or "
            "`--require`), each engine against the reference of its kinematics, at its default settings. An engine "
            "**meets it** on a scenario when its error plus the reference's numerical uncertainty is within it.\n\n"]
+    # the envelope study's accuracy class for the requirement: the loosest of its classes that is within it
+    classes = sorted(next(iter(envelopes.values())).recommendations) if envelopes else []
+    required = _common_requirement(runset)
+    threshold = max((t for t in classes if t <= required * (1 + 1e-9)), default=min(classes, default=None))
     rows, meets = [], []
     for engine in names:
         counts = {"pass": 0, "fail": 0, "undecidable": 0}
@@ -137,7 +147,7 @@ def answer_markdown(runset) -> str:
                              + ([f"{len(failed)} **failed** or without a verdict ({', '.join(failed)})"] if failed
                                 else []) + ([f"{unsupported} not modelled"] if unsupported else []))
         env = envelopes.get(engine)
-        best = env.recommendations.get(min(env.recommendations)) if env is not None and env.recommendations else None
+        best = env.recommendations.get(threshold) if env is not None and threshold is not None else None
         cheapest = "–" if env is None else "not reached" if best is None else (
             f"`{settings_text(best.settings)}` (worst {percent(best.worst[0])})")
         wall = float(np.median(walls)) if walls else np.nan
@@ -146,9 +156,8 @@ def answer_markdown(runset) -> str:
         rows.append([f"`{engine}`", verdicts,
                      f"{percent(worst[0])} ({worst[1]}, {LABEL.get(worst[2], worst[2])})" if worst[1] else "–",
                      "held" if not broken else f"*broken on {broken}*", f"{wall:.3g} s" if walls else "–", cheapest])
-    threshold = next(iter(envelopes.values())).recommendations if envelopes else {}
-    envelope_header = (f"cheapest settings for ≤ {100 * min(threshold):g} % over the envelope (studies)"
-                       if threshold else "cheapest settings over the envelope (studies not run)")
+    envelope_header = (f"cheapest settings for ≤ {100 * threshold:g} % over the envelope (studies)"
+                       if threshold is not None else "cheapest settings over the envelope (studies not run)")
     out.append(markdown_table(["engine", "verdicts over the scenarios", "worst peak error (scenario, channel)",
                                "its own claims", "median wall per drop", envelope_header], rows))
     if meets:
