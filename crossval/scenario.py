@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import hashlib
+import json
 import math
 import re
 import tomllib
@@ -611,6 +613,36 @@ def _thaw(table: Mapping) -> dict:
     return {k: _thaw(v) if isinstance(v, Mapping) else v for k, v in table.items()}
 
 
+#: keys of :func:`to_dict` that describe a scenario or judge its results but never change a drop's numbers
+_NOT_CONTENT = ("name", "description", "group", "tolerances", "acceptance", "uncertain")
+
+
+def content(scenario: Scenario) -> dict:
+    """What decides a scenario's drops, as plain JSON types: :func:`to_dict` after ``extends`` and overrides, with
+    the measured cushion curve's rows (``cushion.curve_table``, the content of the CSV file ``cushion.curve``
+    names), without what only describes the file or judges results (name, description, group, tolerances,
+    acceptance, uncertain) and without the curve's path (its content is in the table). The same drop, from
+    whichever file or machine, has the same content."""
+    from .result import jsonable
+
+    data = {k: v for k, v in to_dict(scenario).items() if k not in _NOT_CONTENT}
+    data["cushion"] = {k: v for k, v in data["cushion"].items() if k != "curve"}
+    return jsonable(data)
+
+
+def canonical_json(value: Any) -> str:
+    """One text per value on every machine: plain JSON types (``result.jsonable``), keys sorted, no spaces, ASCII,
+    floats as ``repr`` (exact: they read back to the same double), never locale-formatted."""
+    from .result import jsonable
+
+    return json.dumps(jsonable(value), sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=True)
+
+
+def content_digest(scenario: Scenario) -> str:
+    """sha256 (hex) of :func:`canonical_json` of :func:`content`: equal for equal drops, whatever their file."""
+    return hashlib.sha256(canonical_json(content(scenario)).encode("ascii")).hexdigest()
+
+
 def _merge(data: dict, overrides: Mapping[str, Any]) -> dict:
     data = _thaw(data)
     if "cushion.curve" in overrides and isinstance(data.get("cushion"), dict):
@@ -786,5 +818,5 @@ def shipped_scenarios() -> list[str]:
 __all__ = [
     "Beam", "Cushion", "Drop", "MainBody", "Scenario", "from_dict", "to_dict", "load",
     "list_scenarios", "shipped_scenarios", "scenario_files", "set_user_dirs", "parse_override", "scenario_path",
-    "known_keys",
+    "known_keys", "content", "content_digest", "canonical_json",
 ]

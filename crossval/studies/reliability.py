@@ -35,8 +35,10 @@ design point ``u*`` (the most probable failure point: for a single uncertain dro
 
 fem runs batched (``crossval.studies.batch``: each sample at fem's automatic step rounded down onto a ladder of
 64-step windows, so samples share steps; ``batch=False`` runs the same drops one by one and agrees to round-off);
-other engines run one drop at a time.  A JSON-lines ``store`` keeps every evaluated sample keyed by the study and
-the sample's values: a rerun with the same seed and store resumes (only the missing samples run).
+other engines run one drop at a time.  A JSON-lines ``store`` keeps every evaluated sample keyed by the study
+(:func:`study_key`: the scenario's content with the files it reads, the engine, its resolved settings, the versions)
+and the sample's values: a rerun with the same seed and store resumes (only the missing samples run); after an edit
+of the scenario or its curve file, other settings or another version, the samples run again.
 """
 
 from __future__ import annotations
@@ -441,9 +443,30 @@ def _evaluate_chunk(task: tuple) -> tuple[np.ndarray, np.ndarray, list[str], flo
     return peaks, allowable, errors, time.process_time() - cpu, time.perf_counter() - wall
 
 
+#: the sample store's format, part of every study key: a record of an older format never matches
+STORE_FORMAT = 2
+
+
+def study_key(scn: Scenario, engine: str, settings: Mapping[str, Any], keys: Sequence[str],
+              quantum: int | None) -> str:
+    """The key of a study's samples in the store: sha256 of the canonical JSON (``scenario.canonical_json``) of
+    the scenario's content (``scenario.content_digest``: after ``extends`` and overrides, with the rows of its
+    cushion curve file, not its name or description), the engine, its resolved settings, the uncertain keys, the
+    batched step quantum, :data:`STORE_FORMAT` and the versions (the engine's ``versions()``: crossval, numpy,
+    scipy, its simulator; and its availability text). A sample is reused only under the same key: an edited
+    scenario or curve file, other settings or another version runs its samples again."""
+    runner = engines.get(engine)
+    ok, text = runner.availability()
+    study = {"format": STORE_FORMAT, "scenario": scenario_mod.content_digest(scn), "engine": engine,
+             "settings": jsonable(dict(settings)), "keys": list(keys), "quantum": quantum,
+             "versions": {"versions": dict(runner.versions()), "availability": text if ok else "unavailable"}}
+    return hashlib.sha256(scenario_mod.canonical_json(study).encode("ascii")).hexdigest()[:32]
+
+
 class _SampleStore:
-    """Append-only JSON-lines file of evaluated samples, keyed by the study and the sample's values; a torn or
-    garbled line is ignored (that sample runs again)."""
+    """Append-only JSON-lines file of evaluated samples, keyed by the study (:func:`study_key`) and the sample's
+    values; a torn or garbled line, and a record of another study (other content, settings or versions, or an
+    older format), is ignored (that sample runs again)."""
 
     def __init__(self, path, study: str):
         self.path = Path(path) if path else None
@@ -456,7 +479,7 @@ class _SampleStore:
             for line in self.path.read_bytes().split(b"\n"):
                 try:
                     record = json.loads(line)
-                except ValueError:
+                except (ValueError, RecursionError):  # torn, not UTF-8, not JSON
                     continue
                 if isinstance(record, dict) and record.get("study") == study and isinstance(record.get("id"), str) \
                         and isinstance(record.get("peak"), (int, float)) and isinstance(record.get("error"), str):
@@ -468,7 +491,8 @@ class _SampleStore:
             self.handle.write("\n")
 
     def sample_id(self, row: np.ndarray) -> str:
-        return hashlib.sha256(self.study.encode() + np.ascontiguousarray(row, float).tobytes()).hexdigest()[:24]
+        # little-endian doubles on every machine (the same bytes as before on the usual, little-endian, ones)
+        return hashlib.sha256(self.study.encode() + np.ascontiguousarray(row, "<f8").tobytes()).hexdigest()[:24]
 
     def add(self, ids, x, peaks, allowable, errors) -> None:
         if not self.handle:  # no file: nothing to resume from later
@@ -496,9 +520,7 @@ class _Evaluator:
         self.scn, self.spec, self.engine, self.settings = scn, spec, engine, settings
         self.batched, self.workers, self.progress, self.quantum = batched, max(1, int(workers)), progress, quantum
         self.data = scenario_mod.to_dict(scn)
-        study = {"scenario": jsonable(self.data), "engine": engine, "settings": settings, "keys": spec.keys,
-                 "quantum": quantum}
-        self.store = _SampleStore(store, hashlib.sha256(json.dumps(study, sort_keys=True).encode()).hexdigest()[:16])
+        self.store = _SampleStore(store, study_key(scn, engine, settings, spec.keys, quantum))
         self.ran = self.resumed = 0
         self.cpu_s = 0.0  #: CPU seconds of the drops in whichever process ran them
         self.task_s = 0.0  #: wall seconds of the chunks in their processes (above cpu_s: the cores were shared)

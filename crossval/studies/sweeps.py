@@ -71,8 +71,116 @@ def overrides_from_file(scn: Scenario) -> dict[str, Any]:
     return {k: v for k, v in out.items() if not k.startswith(("engines.", "tolerances."))}
 
 
+#: the store's record format: 2 keys each record by what computed it (:func:`store_keys`); a record without a
+#: ``key`` (written by an older crossval) is never reused: its case runs again
+STORE_FORMAT = 2
+#: override keys that change one value of the scenario and reference no file: with them a case's content is
+#: the file's content plus the overrides (``cushion.curve`` names a file, ``engines.*`` change the settings)
+_PLAIN_OVERRIDES = frozenset(scenario_mod.known_keys()) - {"cushion.curve"}
+
+
+def _plain_json(value) -> str:
+    """``scenario.canonical_json`` of a value already in plain JSON types (skips its ~0.1 ms a case conversion)."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=True)
+
+
+def _failure_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _key_settings(engine, table: Mapping[str, Any], given: Mapping[str, Any]):
+    """The engine's settings as ``Engine.resolve_settings`` resolves them (defaults, the scenario's
+    ``[engines.NAME]`` table, the case's), without its checks (they cost ~20 ms a case; a refused setting is the
+    case's recorded error, and its text goes in the key)."""
+    settings = dict(engine.DEFAULTS)
+    try:
+        for source in (table, given):
+            for key, value in source.items():
+                setting = engine.SETTINGS.get(key)
+                settings[key] = setting.coerce(f"{engine.name}.{key}", value) if setting is not None else value
+    except Exception as exc:
+        return {"unresolved": jsonable({"table": dict(table), "given": dict(given)}), "error": _failure_text(exc)}
+    return jsonable(settings)
+
+
+def store_keys(cases: Sequence[SweepCase]) -> list[str]:
+    """The store key of each case: sha256 of the canonical JSON (``scenario.canonical_json``) of
+
+    - the case (scenario reference, overrides, engine, settings as given: its ``case_id``) and :data:`STORE_FORMAT`;
+    - the content of the scenario (``scenario.content_digest``: after ``extends``, with the rows of the cushion
+      curve file; the file's content, which with the case's overrides determines the drop; where an override
+      names a file or changes the engine's table, the overridden scenario's own content);
+    - the engine's resolved settings (:func:`_key_settings`);
+    - the versions: the engine's ``versions()`` (crossval, numpy, scipy, its simulator) and its availability text.
+
+    A scenario that cannot be loaded or an unknown engine puts its error text in place of what it lacks. The
+    worker running a case stamps the key of what it ran on the record (:func:`run_case`, :func:`_sweep_task`);
+    :func:`run_sweep` reuses a stored record only where that key equals the one it computes now, so an edited
+    scenario or curve file, other settings or another version runs again. Files are read once per call and
+    scenario name (a grid's cases share one file)."""
+    bases: dict[str, Any] = {}
+    runners: dict[str, Any] = {}
+    settings_cache: dict = {}
+    out = []
+    for case in cases:
+        overrides, described = dict(case.overrides), case.to_dict()
+        if case.scenario not in bases:
+            try:
+                base = scenario_mod.load(case.scenario)
+                bases[case.scenario] = (base, scenario_mod.content_digest(base))
+            except Exception as exc:
+                bases[case.scenario] = (None, f"unloadable: {_failure_text(exc)}")
+        base, content = bases[case.scenario]
+        scn, plain = base, all(k in _PLAIN_OVERRIDES for k in overrides)
+        if base is not None and not plain:
+            try:
+                scn = base.with_overrides(overrides)
+                content = scenario_mod.content_digest(scn)
+            except Exception as exc:
+                scn, content = None, f"unloadable: {_failure_text(exc)}"
+        if case.engine not in runners:
+            try:
+                engine = engines.get(case.engine)
+                ok, text = engine.availability()
+                runners[case.engine] = (engine, {"versions": dict(engine.versions()),
+                                                 "availability": text if ok else "unavailable"})
+            except Exception as exc:
+                runners[case.engine] = (None, {"error": _failure_text(exc)})
+        engine, versions = runners[case.engine]
+        if engine is None or scn is None:
+            settings = None
+        else:
+            table = scn.engine_settings(case.engine)
+            cache_key = (case.scenario, case.engine, _plain_json(described["settings"])) if plain else None
+            settings = settings_cache.get(cache_key) if plain else None
+            if settings is None:
+                settings = _key_settings(engine, table, dict(case.settings))
+                if plain:
+                    settings_cache[cache_key] = settings
+        payload = {"format": STORE_FORMAT, "case": described, "scenario": content, "settings": settings,
+                   "versions": jsonable(versions)}
+        out.append(hashlib.sha256(_plain_json(payload).encode("ascii")).hexdigest()[:32])
+    return out
+
+
+def _keyed(cases: Sequence[SweepCase], run: Callable[[], list[dict]]) -> list[dict]:
+    """``run()``'s records of ``cases``, each stamped with its store key, taken before and after the run: where
+    they differ (a file edited while the case ran) the key is "", which no sweep reuses."""
+    before = store_keys(cases)
+    records = run()
+    after = store_keys(cases)
+    for record, key, again in zip(records, before, after):
+        record["key"] = key if key == again else ""
+    return records
+
+
 def run_case(case: SweepCase) -> dict:
-    """Run one case; every failure becomes a record with an error string (the sweep goes on)."""
+    """Run one case; every failure becomes a record with an error string (the sweep goes on). The record's ``key``
+    is the :func:`store_keys` key of what ran."""
+    return _keyed([case], lambda: [_run_case(case)])[0]
+
+
+def _run_case(case: SweepCase) -> dict:
     start = time.perf_counter()
     record = {"case_id": case.case_id, "case": case.to_dict(), "peaks": {}, "wall_time_s": math.nan,
               "rebound_s": None, "error": "", "versions": {}, "settings_used": {}}
@@ -151,11 +259,15 @@ def _is_number(value) -> bool:
 
 
 def valid_record(record) -> bool:
-    """A store line usable as a finished case: every field of :func:`run_case`'s record, of the right type, and a
-    ``case`` that hashes to its ``case_id`` (a line edited or garbled into another case is not trusted)."""
+    """A store line that is a whole record: every field of :func:`run_case`'s record, of the right type, and a
+    ``case`` that hashes to its ``case_id`` (a line edited or garbled into another case is not trusted). Whether
+    it is reused is for its ``key`` to say (:func:`run_sweep`): a record without one (an older crossval's) is whole
+    but never reused."""
     if not isinstance(record, dict):
         return False
     if any(not isinstance(record.get(key), kind) for key, kind in _RECORD_FIELDS.items()):
+        return False
+    if "key" in record and not isinstance(record["key"], str):
         return False
     if not _is_number(record.get("wall_time_s")):
         return False
@@ -177,9 +289,11 @@ def valid_record(record) -> bool:
         return False
 
 
-def _parse_store(data: bytes) -> tuple[dict[str, dict], list[str | None], bool]:
-    """(case id -> last valid record, the unusable lines' case ids (None if unknown), looks like a store)."""
+def _parse_store(data: bytes) -> tuple[dict[str, dict], list[str | None], bool, dict[str, dict]]:
+    """(case id -> last valid record, the unusable lines' case ids (None if unknown), looks like a store, store
+    key -> last valid record with that key)."""
     done: dict[str, dict] = {}
+    by_key: dict[str, dict] = {}
     unusable: list[str | None] = []
     lines = [line for line in data.split(b"\n") if line.strip()]
     keyed = False
@@ -193,15 +307,18 @@ def _parse_store(data: bytes) -> tuple[dict[str, dict], list[str | None], bool]:
         keyed = keyed or isinstance(case_id, str)
         if valid_record(record):
             done[case_id] = record
+            if record.get("key"):
+                by_key[record["key"]] = record
         else:
             unusable.append(case_id if isinstance(case_id, str) else None)
     torn_first = len(lines) == 1 and lines[0].lstrip().startswith(b'{"case')  # killed during the first write
-    return done, unusable, keyed or torn_first or not lines
+    return done, unusable, keyed or torn_first or not lines, by_key
 
 
 def load_store(path) -> dict[str, dict]:
-    """case id -> record of a JSON-lines store; unusable lines (torn by an interruption, incomplete, garbled) are
-    ignored, so their cases run again (:func:`run_sweep` says how many)."""
+    """case id -> its last whole record in a JSON-lines store; unusable lines (torn by an interruption, incomplete,
+    garbled) are ignored, so their cases run again (:func:`run_sweep` says how many). :func:`run_sweep` reuses a
+    record only where its ``key`` is the case's :func:`store_keys` key now."""
     try:
         data = Path(path).read_bytes()
     except FileNotFoundError:
@@ -225,6 +342,7 @@ class _Store:
         self.path = Path(path) if path else None
         self.fd = None
         self.records: dict[str, dict] = {}
+        self.by_key: dict[str, dict] = {}
         self.unusable: list[str | None] = []
         self.ids: set[str] = set()
         if not self.path:
@@ -241,7 +359,7 @@ class _Store:
             with open(self.fd, "rb", closefd=False) as handle:  # read what the lock now protects
                 handle.seek(0)
                 data = handle.read()
-            self.records, self.unusable, store_like = _parse_store(data)
+            self.records, self.unusable, store_like, self.by_key = _parse_store(data)
             if not store_like:
                 raise CrossvalError(f"--store {self.path}: this file is not a sweep store (no line of it is a "
                                     "record); give a new or a store file")
@@ -746,7 +864,7 @@ def _sweep_task(task: tuple[bool, tuple[SweepCase, ...]]) -> tuple[list[dict], f
     if batched:
         from .batch import run_cases_batch
 
-        records = run_cases_batch(cases)
+        records = _keyed(cases, lambda: run_cases_batch(cases))
     else:
         records = [run_case(case) for case in cases]
     return records, time.perf_counter() - start, time.process_time() - cpu
@@ -778,10 +896,14 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         client; only with ``executor="dask"``. A dask scheduler runs the pickled tasks it is sent: use only a
         trusted one.
     store : path, optional
-        Append-only JSON-lines file, one record per finished case keyed by :attr:`SweepCase.case_id`; cases
-        already in it are not run again (a recorded failure is, with ``retry_failed``). Unusable lines (torn,
-        incomplete) are ignored and their cases run again, with one line on stderr saying how many. The store is
-        locked while the sweep runs: a second sweep on it is refused (CrossvalError).
+        Append-only JSON-lines file, one record per finished case, keyed by what computed it (:func:`store_keys`:
+        the case, the content of its scenario and of the files it reads, the engine's resolved settings, the
+        versions); a case whose record has the key it has now is not run again (a recorded failure is, with
+        ``retry_failed``). A record of other content, settings or versions (the scenario or its curve file edited,
+        another crossval or simulator version, or an older crossval's record without a key) is not reused: the
+        case runs again, with one line on stderr saying how many. Unusable lines (torn, incomplete) are ignored and
+        their cases run again, also counted on stderr. The store is locked while the sweep runs: a second sweep on
+        it is refused (CrossvalError).
     progress : bool
         A progress bar (tqdm) or counter on stderr.
     batch : bool
@@ -809,11 +931,19 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
     unique = set(ids)
     sink = _Store(store)
     try:
-        stored = dict(sink.records)
+        keys = store_keys(cases) if sink.path else [""] * len(cases)
+        key_of = dict(zip(ids, keys))
+        stored = {i: sink.by_key[k] for i, k in key_of.items()
+                  if k in sink.by_key and sink.by_key[k]["case_id"] == i}  # made by what this sweep would run
+        again = {i for i in sink.unusable if i in unique and i not in stored}
         if sink.unusable:
-            again = {i for i in sink.unusable if i in unique and i not in stored}
             log(f"warning: --store {store}: ignored {len(sink.unusable)} unusable line(s) (torn or incomplete "
                 f"records); {len(again)} case(s) of this sweep run again because of them")
+        stale = {i for i in unique if i in sink.records and i not in stored and i not in again}
+        if stale:
+            log(f"note: --store {store}: {len(stale)} stored case(s) of this sweep are out of date (the scenario, a file it "
+                "reads, the engine settings or the versions changed since, or an older crossval stored them): they run "
+                "again")
         if retry_failed:
             stored = {k: v for k, v in stored.items() if not v.get("error")}
         records: dict[str, dict] = {i: stored[i] for i in ids if i in stored}
@@ -827,13 +957,16 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         current = plan
         stats = {"compute": 0.0, "cpu": 0.0, "map": 0.0}
         retry: list[int] = []
+        moved: list[str] = []  # cases whose worker ran other content, settings or versions than planned here
 
         def done(index: int, record: dict | None, failure: str) -> None:
             case = todo[index]
             if record is None:  # the executor, not the case, failed: reported now, retried on the next run
                 record = {"case_id": case.case_id, "case": case.to_dict(), "peaks": {}, "wall_time_s": math.nan,
-                          "rebound_s": None, "error": failure, "versions": {}, "settings_used": {}}
+                          "rebound_s": None, "error": failure, "versions": {}, "settings_used": {}, "key": ""}
             else:
+                if sink.path and record.get("key") != key_of[case.case_id]:
+                    moved.append(case.case_id)
                 sink.append(record)
             records[case.case_id] = record
             bar.update()
@@ -878,6 +1011,10 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
             bar.close()
             if connected:
                 connected[1]()
+            if moved:
+                log(f"warning: --store {store}: {len(moved)} case(s) ran on another scenario content, settings or "
+                    "versions than this machine has now (a file edited during the sweep, or workers with other files "
+                    "or versions): their records are stored under what ran, so they run again next time")
     finally:
         sink.close()
     return SweepResult(cases, [records[i] for i in ids], len(todo), len(unique) - len(todo),
