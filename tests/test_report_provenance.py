@@ -13,7 +13,7 @@ from crossval.pipeline import RunSet
 from crossval.report.index import index_markdown
 from crossval.report.results import results_document
 
-ENGINES = "fem,fem-nl,ifdm"
+ENGINES = "fem,ifdm"  # the cheapest pair: a reference and an engine judged against it
 
 
 @pytest.fixture(scope="module")
