@@ -2,7 +2,7 @@
 of its kinematics (lift-off from a measured curve, re-contact under gravity, cushion and beam damping, a bilateral
 linear cushion, one-way coupling, a heavy one-way body, a light tip mass). A claim broken here is a default tuned to
 the shipped cases, not to the physics. Slow (every engine on each product): ``python -m pytest -m slow
-tests/test_held_out.py``; CI runs it.
+tests/test_held_out.py`` (not in CI: 170 s on two shared cores).
 
 The last two are the steel rod's physics pushed further: a 20 kg body on the linear cushion, one-way (exudyn-gebeam
 was 7.6 % off on tip_rel_acc while Exudyn's relative Newton criterion stopped on the 1e4-times heavier main body;
@@ -35,6 +35,14 @@ HELD_OUT = {
 }
 
 
+#: refusals with their cause named, not failures: (product, engine) -> a phrase the one-line reason must hold.
+#: mujoco-flex: MuJoCo integrates flex damping explicitly, and stiffness-proportional damping of this thin tube's
+#: top bending mode sets a step 91 times below the undamped one (2.5e7 steps, past the step limit; issue 29).
+#: Run past the limit (set_limits(3e7)) it holds its claims here: 0.164 / 0.238 / 0.032 % on tip_rel_disp /
+#: tip_rel_acc / root_stress against 0.3 / 1 / 0.5 %, in 537 s (measured 2026-12-22, 2 shared cores).
+REFUSALS = {("foam, damped, re-contact under gravity", "mujoco-flex"): "integrates the flex damping explicitly"}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("label", list(HELD_OUT))
 def test_every_default_holds_its_claim_on_a_held_out_product(label):
@@ -42,6 +50,9 @@ def test_every_default_holds_its_claim_on_a_held_out_product(label):
     names = [n for n, (ok, _) in engines.available().items() if ok]
     runs = pipeline.run_scenario(scn, names, uncertainty=False)
     failed = {e: o.error for e, o in runs.outcomes.items() if not o.ok and not o.unsupported}
+    for (product, engine), phrase in REFUSALS.items():
+        if product == label and engine in names:
+            assert phrase in failed.pop(engine, ""), f"{engine} should refuse {label} naming the cause ({phrase})"
     assert not failed, failed
     # the engines' claims (their TOLERANCES), not the verdict at the user's requirement
     broken = {e: {c: f"{100 * ch.peak_error:.3f} % > {100 * ch.claim.rel:.2f} %"
