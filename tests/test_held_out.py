@@ -2,7 +2,7 @@
 of its kinematics (lift-off from a measured curve, re-contact under gravity, cushion and beam damping, a bilateral
 linear cushion, one-way coupling, a heavy one-way body, a light tip mass). A claim broken here is a default tuned to
 the shipped cases, not to the physics. Slow (every engine on each product): ``python -m pytest -m slow
-tests/test_held_out.py`` (not in CI: 170 s on two shared cores).
+tests/test_held_out.py`` (170 s on two shared cores); `.ci/run` runs it.
 
 The last two are the steel rod's physics pushed further: a 20 kg body on the linear cushion, one-way (exudyn-gebeam
 was 7.6 % off on tip_rel_acc while Exudyn's relative Newton criterion stopped on the 1e4-times heavier main body;
