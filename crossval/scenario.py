@@ -20,7 +20,9 @@ import functools
 import hashlib
 import json
 import math
+import os
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -44,6 +46,14 @@ MODELS_DIR = _shipped_dir()
 #: a scenario name: letters, digits, "_" and "-" (it names report files: never a path)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 _USER_DIRS: list[Path] = []
+
+#: the longest ``extends`` chain followed: the shipped scenarios use one level; a chain of 32 files is far beyond
+#: any real family of variants and stops a generated or runaway chain (and Python's recursion limit) early
+MAX_EXTENDS_DEPTH = 32
+#: the largest scenario or cushion-curve file read [bytes]: a measured curve of a million rows is ~30 MB, the
+#: shipped one ~1 kB and a scenario file a few kB; 10 MB is generous for either and stops /dev/zero-like or huge
+#: files from filling the memory or reading forever
+MAX_FILE_BYTES = 10 * 1024 * 1024
 
 CONTACT_MODES = ("bilateral", "unilateral")
 COUPLING_MODES = ("two-way", "one-way")
@@ -345,6 +355,37 @@ _POSITIVE = {
 _NON_NEGATIVE = {"cushion.e", "beam.tip_mass", "cushion.damping", "beam.damping_ratio", "beam.radius",
                  "beam.outer_radius", "beam.inner_radius", "beam.width", "beam.height", "excitation.peak",
                  "excitation.duration"}
+#: physically reasoned bounds (inclusive) of single inputs, (low, high, why): generous, so that no real product
+#: (nor the scale study's products, ``crossval.studies.scales``: lengths x0.01-x100, masses x1e-6-x1e6, moduli,
+#: densities and stresses x0.01-x100 of real materials) is refused, but a number no drop test can have is one
+#: line naming the key instead of a run with meaningless results
+_BOUNDS = {
+    # below 1 mg there is no product to package (the scale study's smallest body is 10 mg); above 1e8 kg
+    # (100 000 t, ten times its largest replica and far beyond any load ever moved) there is no drop test
+    "main_body.mass": (1e-6, 1e8, "a packaged product between 1 mg and 100 000 t"),
+    "beam.tip_mass": (0.0, 1e8, "a tip mass up to 100 000 t, like the main body"),
+    # a drop of less than 1 um is no impact to speak of: the velocity sqrt(2 g H) is 4 mm/s, below the noise of
+    # any drop tester (there is no upper bound here: a drop that folds the beam is refused at run time, with the
+    # deflection it would cause, validity.check_representable)
+    "drop.height": (1e-6, math.inf, "a drop height of at least 1 um (below it there is no impact to speak of)"),
+    # the stiffest bulk material (diamond) is ~1.05e12 Pa; 1e15 is 1000 times that, room for the scale study's x100
+    "beam.youngs_modulus": (0.0, 1e15, "a Young's modulus up to 1e15 Pa (1000 x diamond, the stiffest material)"),
+    # the densest material (osmium) is 2.26e4 kg/m^3; 1e7 is 400 times that, room for the scale study's x100
+    "beam.density": (0.0, 1e7, "a density up to 1e7 kg/m^3 (400 x osmium, the densest material)"),
+    # the strongest engineering materials (carbon fibre, drawn steel wire) reach ~5-7 GPa; 100 GPa exceeds any
+    # engineering material's strength (near the theoretical strength of flawless crystals), room for x100 scaling
+    "beam.allowable_stress": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
+    "beam.elastic_limit": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
+}
+#: a rectangular strip at most this many times wider than long: wider, it is a plate clamped along a long edge,
+#: whose mass and stiffness grow without bound with the width while the tip mass stays a point (tip-mass ratio ->
+#: 0) and whose transverse plate modes no beam engine has
+MAX_WIDTH_RATIO = 10.0
+#: the cushion's viscous damping at most this many times its critical damping 2 sqrt(k m1): real foams are
+#: 0.05-0.5 of it, hydraulic buffers ~1; at 100 the cushion is a rigid dashpot that stops the body in m1/c, under
+#: 1/200 of a radian of its own period, and the numbers say nothing about the cushion law (and, at 1e12 N s/m,
+#: about anything: the engines fail or return noise)
+MAX_CUSHION_DAMPING_RATIO = 100.0
 #: the dimensions each section needs (> 0)
 _SECTION_KEYS = {"circle": ("radius",), "tube": ("outer_radius", "inner_radius"), "rectangle": ("width", "height")}
 
@@ -381,6 +422,10 @@ def _coerce(key: str, value: Any, annotation: str) -> Any:
             raise ScenarioError(f"{key}: must be > 0, got {value!r}")
         if key in _NON_NEGATIVE and value < 0:
             raise ScenarioError(f"{key}: must be >= 0, got {value!r}")
+        if key in _BOUNDS:
+            low, high, what = _BOUNDS[key]
+            if not low <= value <= high:
+                raise ScenarioError(f"{key}: {value:g} is outside [{low:g}, {high:g}]: expected {what}")
         return value
     if annotation == "bool":
         if not isinstance(value, bool):
@@ -435,6 +480,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         raise ScenarioError(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
                             "(use a fraction below 1, e.g. 0.02 for 2 %)")
     _check_excitation(sections["excitation"], sections["drop"])
+    _check_proportions(sections["main_body"], cushion, beam, sections["excitation"])
     coupling = _coerce("coupling", data.get("coupling", "two-way"), "str")
     if coupling not in COUPLING_MODES:
         raise ScenarioError(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")
@@ -444,6 +490,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
     tolerances = data.get("tolerances", {})
     if not isinstance(tolerances, Mapping):
         raise ScenarioError("tolerances: expected a table")
+    _check_tolerances(tolerances)
     acceptance = parse_acceptance(data.get("acceptance", {}))
     uncertain = data.get("uncertain", {})
     if not isinstance(uncertain, Mapping):
@@ -509,6 +556,51 @@ def parse_acceptance(table: Any) -> dict[str, dict[str, float]]:
     return out
 
 
+def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excitation: Excitation) -> None:
+    """Bounds between inputs (each single input is bounded in :func:`_coerce`): one-line ScenarioError."""
+    if beam.section == "rectangle" and beam.width > MAX_WIDTH_RATIO * beam.length:
+        raise ScenarioError(f"beam.width: {beam.width:g} m is more than {MAX_WIDTH_RATIO:g} times beam.length "
+                            f"({beam.length:g} m): that is a clamped plate, not a cantilever strip; give the strip's "
+                            "width across the bending plane")
+    for key in ("allowable_stress", "elastic_limit"):
+        # a stress limit at or above the Young's modulus is an elastic strain of 100 %: no solid has one
+        if getattr(beam, key) >= beam.youngs_modulus:
+            raise ScenarioError(f"beam.{key}: {getattr(beam, key):g} Pa is not below beam.youngs_modulus "
+                                f"({beam.youngs_modulus:g} Pa), a strain of 100 % or more; check the units (Pa)")
+    if not excitation.prescribed and cushion.damping > 0:
+        stiffness = cushion.k0
+        if cushion.curve_table:  # k0 is unused with a curve: the curve's stiffest segment (the most lenient)
+            table = np.asarray(cushion.curve_table, dtype=float)
+            stiffness = max(stiffness, float(np.max(np.diff(table[:, 1]) / np.diff(table[:, 0]))))
+        ratio = cushion.damping / (2.0 * math.sqrt(stiffness * main_body.mass))
+        if not ratio <= MAX_CUSHION_DAMPING_RATIO:
+            raise ScenarioError(f"cushion.damping: {cushion.damping:g} N s/m is {ratio:.3g} times the cushion's "
+                                f"critical damping 2 sqrt(k m1) (at most {MAX_CUSHION_DAMPING_RATIO:g}: beyond, the "
+                                "cushion is a rigid dashpot); real cushions are 0.05-1 times critical")
+
+
+def _check_tolerances(tolerances: Mapping) -> None:
+    """``[tolerances.ENGINE.CHANNEL]`` values (``rel``, ``abs_frac``) are finite numbers >= 0, never booleans
+    (TOML's ``true`` would otherwise be read as 1.0 by ``float``); the structure is checked by
+    ``crossval.compare.claim_for``."""
+    for engine, channels in tolerances.items():
+        if not isinstance(channels, Mapping):
+            raise ScenarioError(f"tolerances.{engine}: expected tables [tolerances.{engine}.CHANNEL] with keys rel "
+                                "and/or abs_frac")
+        for channel, entry in channels.items():
+            if not isinstance(entry, Mapping):
+                raise ScenarioError(f"tolerances.{engine}.{channel}: expected a table with keys rel and/or abs_frac")
+            for name, value in entry.items():
+                if name not in ("rel", "abs_frac"):
+                    raise ScenarioError(f"unknown key 'tolerances.{engine}.{channel}.{name}': a claim takes rel "
+                                        "and/or abs_frac")
+                # a bool is never a number (and TOML's true would be read as 1.0, a 100 % claim)
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                        or value < 0:
+                    raise ScenarioError(f"tolerances.{engine}.{channel}.{name}: expected a finite number >= 0 "
+                                        f"(e.g. 0.01 for 1 %), got {value!r}")
+
+
 def _check_excitation(excitation: Excitation, drop: Drop) -> None:
     if excitation.kind not in EXCITATION_KINDS:
         raise ScenarioError(f"excitation.kind: must be one of {', '.join(EXCITATION_KINDS)}, got {excitation.kind!r}")
@@ -534,27 +626,96 @@ _DERIVED = {"curve_table"}
 
 
 def _curve_table(table: Mapping, source: str) -> tuple:
-    """The measured cushion curve of ``cushion.curve`` (or the already-loaded ``curve_table``), validated."""
-    if table.get("curve_table"):
-        return tuple(tuple(float(v) for v in row) for row in table["curve_table"])
+    """The measured cushion curve of ``cushion.curve`` (or the already-loaded ``curve_table``), validated.
+
+    ``curve_table`` is derived (the rows of the file ``curve`` names, kept so that a copy of a scenario, e.g.
+    :meth:`Scenario.with_overrides` or a process pool's pickle, does not read the file again); a scenario file or
+    ``--set`` cannot give it (:func:`load`, :func:`known_keys`), but code may (``from_dict``), so it is checked as
+    a loaded file's rows are."""
+    rows = table.get("curve_table")
+    if rows is not None and not (isinstance(rows, (list, tuple)) and not rows):
+        where = "cushion.curve_table"
+        if not isinstance(rows, (list, tuple)):
+            raise ScenarioError(f"{where}: expected rows (compression [m], force [N]), got a {type(rows).__name__}")
+        out = []
+        for number, row in enumerate(rows, 1):
+            if not isinstance(row, (list, tuple, np.ndarray)) or len(row) != 2 \
+                    or not all(isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_))
+                               for v in row):
+                raise ScenarioError(f"{where}: row {number}: expected two numbers (compression [m], force [N])")
+            values = tuple(float(v) for v in row)
+            if not all(math.isfinite(v) for v in values):
+                raise ScenarioError(f"{where}: row {number}: expected two finite numbers")
+            out.append(values)
+        return _check_curve_rows(out, where)
     path_text = table.get("curve", "")
     if not path_text:
         return ()
+    if not isinstance(path_text, str):
+        raise ScenarioError(f"cushion.curve: expected the path of a CSV file, got {path_text!r}")
     path = Path(path_text)
     if not path.is_absolute():
         path = (Path(source).parent if source else Path.cwd()) / path
     return load_curve(path)
 
 
+def _read_regular(path: Path, what: str, limit: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes, else one-line ScenarioError.
+
+    Opened non-blocking (a FIFO would block the open until a writer comes) and checked on the open descriptor
+    (``fstat``: no race between the check and the read), so a FIFO, a device (``/dev/zero``, ``/dev/full``), a
+    folder or a socket is refused at once, and at most ``limit + 1`` bytes are ever read."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ScenarioError(f"{what} {path}: cannot read: {reason}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO" if stat.S_ISFIFO(info.st_mode) else \
+                "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "not a regular file"
+            raise ScenarioError(f"{what} {path}: is {kind}, not a regular file; give the path of a file")
+        if info.st_size > limit:
+            raise ScenarioError(f"{what} {path}: {info.st_size} bytes is more than the {limit // 2**20} MB read; "
+                                "give a smaller file")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise ScenarioError(f"{what} {path}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    if size > limit:  # grew while read
+        raise ScenarioError(f"{what} {path}: more than the {limit // 2**20} MB read; give a smaller file")
+    return b"".join(chunks)
+
+
+def _text(data: bytes, what: str, path: Path) -> str:
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{what} {path}: not UTF-8 text (byte {exc.start}); save it as UTF-8") from None
+
+
 def load_curve(path: Path) -> tuple:
     """Rows (compression [m], force [N]) of a CSV, ``#`` comments and one header line allowed; (0, 0) prepended
-    when absent. One-line ScenarioError for a table that is unreadable, unsorted, non-monotone or negative."""
+    when absent. One-line ScenarioError for a table that is unreadable, unsorted, non-monotone or negative.
+
+    A line that cannot be read is named by its number and what was expected, never quoted: ``cushion.curve`` may
+    name any file the user can read (``--set cushion.curve=/etc/passwd``), and its content does not belong in an
+    error message, a log or a CI transcript; the line number is enough to find it in the user's own editor."""
     where = f"cushion.curve {path}"
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, ValueError) as exc:  # ValueError: not UTF-8, or a NUL in the path
-        raise ScenarioError(f"{where}: cannot read: {exc}") from None
+    lines = _text(_read_regular(path, "cushion.curve"), "cushion.curve", path).splitlines()
     rows = []
+    header_seen = False
     for number, line in enumerate(lines, 1):
         text = line.split("#", 1)[0].strip()
         if not text:
@@ -563,12 +724,22 @@ def load_curve(path: Path) -> tuple:
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            if not rows and number == next(i for i, l in enumerate(lines, 1) if l.split("#", 1)[0].strip()):
-                continue  # a header line
-            raise ScenarioError(f"{where}: line {number} is not two numbers: {line.strip()!r}") from None
+            if not rows and not header_seen:
+                header_seen = True
+                continue  # a header line (the first line with content)
+            raise ScenarioError(f"{where}: line {number} is not two numbers: expected compression [m], force [N] "
+                                f"separated by a comma (got {len(cells)} cell(s), not all numbers)") from None
+        header_seen = True
         if len(values) != 2 or not all(math.isfinite(v) for v in values):
-            raise ScenarioError(f"{where}: line {number}: expected compression,force, got {line.strip()!r}")
+            raise ScenarioError(f"{where}: line {number}: expected compression,force (two finite numbers), got "
+                                f"{len(values)} value(s)" + ("" if len(values) != 2 else ", not all finite"))
         rows.append(tuple(values))
+    return _check_curve_rows(rows, where)
+
+
+def _check_curve_rows(rows: list, where: str) -> tuple:
+    """(0, 0) prepended when absent; the rows checked: sorted, monotone, non-negative."""
+    rows = list(rows)
     if rows and rows[0][0] != 0.0:
         rows.insert(0, (0.0, 0.0))
     if len(rows) < 2:
@@ -649,6 +820,11 @@ def _merge(data: dict, overrides: Mapping[str, Any]) -> dict:
         data["cushion"].pop("curve_table", None)  # a new curve file is loaded, not the old table kept
     for dotted, value in overrides.items():
         parts = dotted.split(".")
+        if dotted == "cushion.curve" and isinstance(value, str) and value:
+            # a path typed on the command line (or given in code) is the user's, relative to the working
+            # directory, not to the scenario file (a curve path written IN a scenario file stays relative to it)
+            path = Path(value).expanduser()
+            value = str(path if path.is_absolute() else Path.cwd() / path)
         free = parts[0] in _FREE_TABLES
         if not free and dotted not in known_keys():
             raise ScenarioError(f"unknown key '{dotted}'{_suggest(dotted)}")
@@ -682,15 +858,18 @@ def set_user_dirs(folders) -> None:
         path = Path(folder).expanduser()
         if not path.is_dir():
             raise ScenarioError(f"--models {folder}: not a folder")
-        dirs.append(path.resolve())
+        dirs.append(_resolved(path, f"--models {folder}"))
     _USER_DIRS[:] = dirs
 
 
 def search_dirs() -> list[tuple[str, Path]]:
     """(label, folder) in search order: ``--models`` folders, the working directory's ``models/``, the shipped."""
     out = [("--models", d) for d in _USER_DIRS]
-    local = (Path.cwd() / "models").resolve()
-    if local.is_dir() and local != MODELS_DIR.resolve():
+    try:
+        local = (Path.cwd() / "models").resolve()
+    except (OSError, RuntimeError):  # a ./models symlink loop, or a working directory that was removed
+        local = None
+    if local is not None and local.is_dir() and local != MODELS_DIR.resolve():
         out.append(("local models/", local))
     out.append(("shipped", MODELS_DIR.resolve()))
     seen, unique = set(), []
@@ -711,32 +890,69 @@ class ScenarioFile:
     shadows: tuple = ()  #: files of the same name further down the search path, hidden by this one
 
 
+def _toml_entries(folder: Path) -> tuple[list[Path], list[str]]:
+    """The regular ``*.toml`` files of ``folder`` (symlinks to regular files included), sorted, and one line per
+    entry skipped: a dangling symlink, a symlink loop, a folder, a FIFO or a device named ``*.toml`` (and a folder
+    that cannot be listed) is never a scenario, and reading it would fail, block or never end."""
+    try:
+        entries = sorted(folder.glob("*.toml"))
+    except OSError as exc:
+        return [], [f"note: skipped {folder}: cannot be listed ({exc.strerror or exc})"]
+    files, skipped = [], []
+    for path in entries:
+        try:
+            regular = stat.S_ISREG(path.stat().st_mode)  # follows a symlink
+            why = "not a regular file"
+        except OSError as exc:  # dangling symlink (ENOENT), symlink loop (ELOOP), no permission
+            regular, why = False, exc.strerror or str(exc)
+        if regular:
+            files.append(path)
+        else:
+            skipped.append(f"note: skipped {path}: {why} (not a scenario file)")
+    return files, skipped
+
+
+def _same_bytes(a: Path, b: Path) -> bool:
+    try:
+        return a.stat().st_size == b.stat().st_size and _read_regular(a, "scenario file") == \
+            _read_regular(b, "scenario file")
+    except (OSError, ScenarioError):  # unreadable or too large: not known to be a copy
+        return False
+
+
 def scenario_files() -> list[ScenarioFile]:
-    """Every scenario name on the search path, first match winning, with what it shadows; sorted by name."""
+    """Every scenario name on the search path, first match winning, with what it shadows; sorted by name. Entries
+    that are not regular files are left out (:func:`skipped_notes` names them)."""
     found: dict[str, list[tuple[str, Path]]] = {}
     for label, folder in search_dirs():
-        for path in sorted(folder.glob("*.toml")):
+        for path in _toml_entries(folder)[0]:
             found.setdefault(path.stem, []).append((label, path))
     out = []
     for name, hits in sorted(found.items()):
-        first = hits[0][1].read_bytes()
         # a copy with the same bytes (the checkout's models/ beside the installed ones) hides nothing
-        shadows = tuple(p for _, p in hits[1:] if p.read_bytes() != first)
+        shadows = tuple(p for _, p in hits[1:] if not _same_bytes(hits[0][1], p))
         out.append(ScenarioFile(name, hits[0][1], hits[0][0], shadows))
     return out
+
+
+def skipped_notes() -> list[str]:
+    """One line per ``*.toml`` entry on the search path that is not a regular file (left out of the listing)."""
+    return [line for _, folder in search_dirs() for line in _toml_entries(folder)[1]]
 
 
 def scenario_path(name_or_path: str, skip: Path | None = None) -> Path:
     """Resolve a scenario name on the search path (first match, ``skip`` excluded) or a path to a TOML file."""
     path = Path(name_or_path).expanduser()
     if path.suffix == ".toml" or len(path.parts) > 1 or path.exists():
-        if not path.is_file():
+        if not path.is_file():  # False for a dangling symlink or a symlink loop too
+            if path.exists():  # a folder, a FIFO or a device
+                raise ScenarioError(f"scenario file {path}: not a regular file; give the path of a TOML file")
             raise ScenarioError(f"scenario file not found: {path}")
-        return path.resolve()
+        return _resolved(path, "scenario file")
     for _, folder in search_dirs():
         candidate = folder / f"{name_or_path}.toml"
-        if candidate.is_file() and (skip is None or candidate.resolve() != skip):
-            return candidate.resolve()
+        if candidate.is_file() and (skip is None or _resolved(candidate, "scenario file") != skip):
+            return _resolved(candidate, "scenario file")
     names = list_scenarios()
     close = difflib.get_close_matches(name_or_path, names, n=1)
     hint = f" (did you mean '{close[0]}'?)" if close else f"; known: {', '.join(names)}"
@@ -744,40 +960,75 @@ def scenario_path(name_or_path: str, skip: Path | None = None) -> Path:
 
 
 def _read(path: Path) -> dict:
+    text = _text(_read_regular(path, "scenario file"), "scenario file", path)
     try:
-        return tomllib.loads(path.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc}") from None
+    cushion = data.get("cushion")
+    if isinstance(cushion, Mapping) and "curve_table" in cushion:
+        raise ScenarioError(f"{path}: cushion.curve_table is computed from cushion.curve, not an input; give "
+                            "cushion.curve = \"your_curve.csv\" (rows compression [m], force [N])")
+    return data
+
+
+def _resolved(path: Path, where: str) -> Path:
+    """``path.resolve()`` with a symlink loop (RuntimeError before Python 3.13, OSError after) as a ScenarioError."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise ScenarioError(f"{where}: cannot resolve {path}: {exc}") from None
+
+
+def _chain_text(chain) -> str:
+    """``a -> b -> ... -> y -> z``: a chain of files by stem, its middle elided when long (one line)."""
+    names = [p.stem for p in chain]
+    if len(names) > 8:
+        names = names[:3] + [f"... ({len(names) - 6} more)"] + names[-3:]
+    return " -> ".join(names)
 
 
 #: keys that describe a file itself and are not inherited through ``extends``
 _OWN_KEYS = ("name", "description", "group", "extends")
 
 
-def _resolve_extends(path: Path, chain: tuple = ()) -> dict:
-    """The file's data with its ``extends`` chain merged in (parents first); cycles and missing parents fail."""
-    if path in chain:
-        cycle = " -> ".join(p.stem for p in chain + (path,))
-        raise ScenarioError(f"{chain[0]}: extends: cycle {cycle}; remove one of the extends keys")
-    data = _read(path)
-    parent = data.get("extends")
-    if parent is None:
-        return data
-    if not isinstance(parent, str) or not parent:
-        raise ScenarioError(f"{path}: extends: expected a scenario name or a TOML path, got {parent!r}")
-    if parent.endswith(".toml") or "/" in parent:
-        parent_path = (path.parent / parent).resolve()
-        if not parent_path.is_file():
-            raise ScenarioError(f"{path}: extends: file not found: {parent_path}")
-    else:
-        try:
-            parent_path = scenario_path(parent, skip=path)
-        except ScenarioError as exc:
-            raise ScenarioError(f"{path}: extends: {exc}") from None
-    inherited = {k: v for k, v in _resolve_extends(parent_path, chain + (path,)).items() if k not in _OWN_KEYS}
-    return _deep_merge(inherited, {k: v for k, v in data.items() if k != "extends"})
+def _resolve_extends(path: Path) -> dict:
+    """The file's data with its ``extends`` chain merged in (parents first); cycles (by resolved path: a symlink to
+    a file of the chain is the same file), chains longer than :data:`MAX_EXTENDS_DEPTH`, missing parents and
+    symlink loops fail with one line naming the chain. Iterative: no recursion to exhaust."""
+    path = _resolved(path, str(path))
+    chain: list[Path] = []
+    layers: list[dict] = []
+    while True:
+        if path in chain:
+            raise ScenarioError(f"{chain[0]}: extends: cycle {_chain_text(chain + [path])}; remove one of the "
+                                "extends keys")
+        if len(chain) >= MAX_EXTENDS_DEPTH:
+            raise ScenarioError(f"{chain[0]}: extends: a chain of more than {MAX_EXTENDS_DEPTH} files "
+                                f"({_chain_text(chain + [path])}); extend the scenario you need directly")
+        chain.append(path)
+        data = _read(path)
+        layers.append(data)
+        parent = data.get("extends")
+        if parent is None:
+            break
+        if not isinstance(parent, str) or not parent:
+            raise ScenarioError(f"{path}: extends: expected a scenario name or a TOML path, got {parent!r}")
+        if parent.endswith(".toml") or "/" in parent:
+            parent_path = _resolved(path.parent / parent, f"{path}: extends")
+            if not parent_path.is_file():
+                raise ScenarioError(f"{path}: extends: file not found: {parent_path}")
+        else:
+            try:
+                parent_path = scenario_path(parent, skip=path)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{path}: extends: {exc}") from None
+        path = parent_path
+    merged = layers[-1]
+    for data in reversed(layers[:-1]):
+        inherited = {k: v for k, v in merged.items() if k not in _OWN_KEYS}
+        merged = _deep_merge(inherited, {k: v for k, v in data.items() if k != "extends"})
+    return merged
 
 
 def _deep_merge(base: Mapping, top: Mapping) -> dict:
@@ -800,9 +1051,10 @@ def load(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> Scena
 
 
 def shadow_notes() -> list[str]:
-    """One line per scenario name found in more than one place on the search path."""
+    """One line per scenario name found in more than one place on the search path, then one per ``*.toml`` entry
+    that is not a regular file and is left out (:func:`skipped_notes`)."""
     return [f"note: scenario {f.name} from {f.origin} ({f.path}) shadows {', '.join(map(str, f.shadows))}"
-            for f in scenario_files() if f.shadows]
+            for f in scenario_files() if f.shadows] + skipped_notes()
 
 
 def list_scenarios() -> list[str]:
@@ -812,11 +1064,11 @@ def list_scenarios() -> list[str]:
 
 def shipped_scenarios() -> list[str]:
     """Names of the scenarios shipped with the package."""
-    return sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+    return [p.stem for p in _toml_entries(MODELS_DIR)[0]]
 
 
 __all__ = [
     "Beam", "Cushion", "Drop", "MainBody", "Scenario", "from_dict", "to_dict", "load",
     "list_scenarios", "shipped_scenarios", "scenario_files", "set_user_dirs", "parse_override", "scenario_path",
-    "known_keys", "content", "content_digest", "canonical_json",
+    "known_keys", "content", "content_digest", "canonical_json", "skipped_notes", "load_curve",
 ]
