@@ -6,10 +6,12 @@ Results go to stdout, progress and warnings to stderr; bad input is one line on 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
 import signal
+import stat
 import sys
 import threading
 
@@ -672,36 +674,129 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+#: signals handled like Ctrl-C: SIGTERM (kill, systemd, docker stop) and SIGHUP (the terminal or ssh session
+#: closed): sweeps finish their running cases into the store, temporary files are removed, pools shut down
+_INTERRUPTS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+#: a write of the output failing with one of these: the machine's fault, not the input's (exit 1)
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS, errno.EBADF}
+
+
+def _error(text) -> None:
+    """One line on stderr, if there is a stderr to write to (never on stdout instead)."""
+    stream = sys.stderr
+    if stream is None:
+        return
+    try:
+        print(f"error: {_one_line(text)}", file=stream, flush=True)
+    except (OSError, ValueError):  # stderr closed or full too: nothing else can be said
+        pass
+
+
+def _fd_open(fd: int) -> bool:
+    try:
+        os.fstat(fd)
+    except OSError:
+        return False
+    return True
+
+
+def _plug_closed_streams() -> bool:
+    """Point a closed fd 1 or 2 (``>&-``, ``2>&-``) at /dev/null, so that no file opened later (a store, a
+    report) takes that number and receives what is printed, by us or by a worker; a closed stderr becomes a
+    quiet one. True when stdout was closed (its results would be lost: :func:`main` refuses)."""
+    closed_out = sys.stdout is None and not _fd_open(1)
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        if getattr(sys, name) is None and not _fd_open(fd):
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                if devnull != fd:
+                    os.dup2(devnull, fd)
+                    os.close(devnull)
+            except OSError:
+                continue
+    if sys.stderr is None:
+        try:
+            sys.stderr = open(os.devnull, "w")
+        except OSError:
+            pass
+    return closed_out
+
+
+def _stdout_problem() -> str | None:
+    """Why stdout cannot take the results, known before anything runs: /dev/full (every write fails)."""
+    try:
+        info = os.fstat(sys.stdout.fileno())
+        full = os.stat("/dev/full")
+    except (OSError, ValueError, AttributeError):  # no real file (captured in tests), or no /dev/full here
+        return None
+    if stat.S_ISCHR(info.st_mode) and info.st_rdev == full.st_rdev:
+        return ("stdout is /dev/full, where every write fails (no space left on device); redirect it to a file or "
+                "/dev/null")
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
+    stdout_closed = _plug_closed_streams()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # usage error (one line, exit 2) or --help (exit 0)
         return exc.code if isinstance(exc.code, int) else 2
-    # SIGTERM (kill, systemd, docker stop) is handled like Ctrl-C: sweeps finish their running cases into the
-    # store, temporary files are removed, worker pools shut down; exit 130
-    term = threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGTERM")
-    previous = signal.signal(signal.SIGTERM, _interrupt) if term else None
+    if stdout_closed:  # refused before anything runs: the results would go nowhere
+        _error("stdout is closed (>&-): the results are printed there; redirect it to a file or to /dev/null")
+        return 2
+    problem = _stdout_problem()
+    if problem:
+        _error(problem)
+        return 2
+    # SIGTERM and SIGHUP are handled like Ctrl-C (see _INTERRUPTS); exit 130
+    handled = _INTERRUPTS if threading.current_thread() is threading.main_thread() else ()
+    previous = {sig: signal.signal(sig, _interrupt) for sig in handled}
     try:
         scenario_mod.set_user_dirs(args.models)
         from .engines.base import set_limits
 
         set_limits(args.max_steps, None if args.max_memory is None else args.max_memory * 2**30)
         code = args.func(args)
-        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit flush
+        sys.stdout.flush()  # a closed pipe or a full disk shows here, not in the interpreter's exit flush
         return code
     except CrossvalError as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        _error(exc)
         return 2
     except OutputFailure as exc:  # a write failed during the run; the message says what was kept
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        _error(exc)
         return 1
-    except BrokenPipeError:  # the reader went away (| head): nothing more to say to it
+    except BrokenPipeError:  # the reader went away (| head): nothing more to say to it, quietly (as head expects)
         _quiet_exit_streams()
         return 1
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRNOS:
+            raise
+        # the results computed could not be written to stdout (a full disk, a quota, a file size limit): exit 1,
+        # as for any output that failed during the run (crossval.io.OutputFailure); the input was fine
+        where = exc.filename or "stdout"
+        _error(f"cannot write the output to {where} ({exc.strerror or exc}); it is incomplete: free some space "
+               "or choose another place, then run again")
+        _quiet_stdout()
+        return 1
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        try:
+            print("interrupted", file=sys.stderr)
+        except OSError:
+            pass
         return 130
     finally:
-        if term and previous is not None:  # None: a handler set outside Python, left alone
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            if handler is not None:  # None: a handler set outside Python, left alone
+                signal.signal(sig, handler)
+
+
+def _quiet_stdout() -> None:
+    """After a failed write to stdout: what is still buffered goes to /dev/null, so the exit flush cannot fail."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass

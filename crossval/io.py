@@ -85,7 +85,36 @@ def _probe(folder: Path, create: bool, what: str, shown: str) -> None:
                             "choose a writable location") from None
 
 
-def check_writable(path, what: str, kind: str = "file") -> Path:
+#: kernel pseudo-file systems: a path in them is never a place for results
+_PSEUDO_ROOTS = ("/proc", "/sys")
+
+
+def _kind_of(mode: int) -> str:
+    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _file_size_limit() -> int | None:
+    """The soft ``ulimit -f`` in bytes, or None where there is none."""
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    return None if soft == resource.RLIM_INFINITY or soft < 0 else int(soft)
+
+
+def _refuse_pseudo(target: Path, what: str, shown: str) -> None:
+    real = os.path.realpath(target)
+    if any(real == root or real.startswith(root + os.sep) for root in _PSEUDO_ROOTS):
+        raise CrossvalError(f"{what} {shown}: is in the kernel's {real.split(os.sep)[1]} pseudo-file system, no "
+                            "place for results; choose a path on a disk")
+
+
+def check_writable(path, what: str, kind: str = "file", size: int = 0) -> Path:
     """Refuse an output location that cannot be written, before any computation; return it as a Path.
 
     Parameters
@@ -97,6 +126,15 @@ def check_writable(path, what: str, kind: str = "file") -> Path:
     kind : "file", "append" or "folder"
         ``file``: replaced atomically (its folder must accept a new file); ``append``: opened for appending
         (also the file itself must be writable); ``folder``: files are created inside it (it may not exist yet).
+
+    size : int
+        ``file`` / ``append``: an estimate of the bytes the run adds; refused if the file would pass the file size
+        limit (``ulimit -f``) with them (an existing file already at the limit is refused whatever ``size``).
+
+    A file to write must be a regular file or not exist yet: a FIFO would block the run forever, a device
+    (``/dev/full``, ``/dev/zero``) is no file to keep or resume from, and an atomic replace would swap the device
+    node itself for a file. A path under ``/proc`` or ``/sys`` and a read-only file (no write permission bit, so
+    refused even for root) are refused too.
 
     Raises
     ------
@@ -114,14 +152,30 @@ def check_writable(path, what: str, kind: str = "file") -> Path:
     except OSError as exc:
         raise CrossvalError(f"{what} {shown}: {_reason(exc)}; choose another path") from None
     if info is not None:
+        _refuse_pseudo(target, what, shown)  # an existing /proc file: named as such, not as read-only or a device
         is_dir = stat.S_ISDIR(info.st_mode)
         if kind == "folder" and not is_dir:
             raise CrossvalError(f"{what} {shown}: is a file, not a folder; give a folder (it is created if missing)")
         if kind != "folder" and is_dir:
             raise CrossvalError(f"{what} {shown}: is a folder; give a file name, e.g. {os.path.join(shown, 'out')}")
+        if kind != "folder" and not is_dir and not stat.S_ISREG(info.st_mode):
+            raise CrossvalError(f"{what} {shown}: is {_kind_of(info.st_mode)}, not a regular file; give a file "
+                                "name (a new one, or a file written before)")
+        if kind != "folder" and not is_dir and not info.st_mode & 0o222:
+            raise CrossvalError(f"{what} {shown}: the file is read-only; make it writable (chmod u+w) or give "
+                                "another file")
     folder = target if kind == "folder" else target.parent
     holder = _existing_ancestor(folder, what, shown)
     _probe(holder, create=holder != folder, what=what, shown=shown)
+    _refuse_pseudo(target, what, shown)
+    limit = _file_size_limit() if kind != "folder" else None
+    if limit is not None:
+        present = info.st_size if info is not None and kind == "append" else 0
+        if present >= limit or present + max(0, int(size)) > limit:
+            grown = f" (it is {present} bytes)" if present else ""
+            need = f", and this run adds ~{int(size)} bytes" if size else ""
+            raise CrossvalError(f"{what} {shown}: the file size limit (ulimit -f) is {limit} bytes{grown}{need}; "
+                                "raise the limit (ulimit -f unlimited) or give another file")
     if kind == "append" and info is not None:
         try:
             os.close(os.open(target, os.O_WRONLY | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)))

@@ -74,6 +74,17 @@ CONVERGENCE_POINTS = (100, 200, 500, 1000, 2000, 5000, 10_000, 20_000, 50_000, 1
 MIN_FAILURES = 20
 #: samples per evaluation task (a task is one batched fem call in one process)
 EVAL_CHUNK = 8192
+#: at most this many samples a study: each costs ~0.5 ms of one core on the batched fem and ~0.2 kB of arrays
+#: (more with a store): 10 million is ~1.4 h of one core and ~2 GB; a smaller probability than Monte Carlo of that
+#: size resolves is importance sampling's (--method importance), which needs thousands, not billions
+MAX_SAMPLES = 10_000_000
+#: bytes of memory per sample (inputs, normal scores, peaks, allowables, errors, ids) on top of d doubles x 4
+SAMPLE_BYTES = 200
+#: an upper estimate of one sample record's bytes in a store, for ``ulimit -f``
+SAMPLE_RECORD_BYTES = 320
+#: a distribution whose interquartile range is below this fraction of its median is refused: its samples are one
+#: number to the engines' precision (no correlation, no probability of a spread)
+MIN_RELATIVE_SPREAD = 1e-9
 #: forward-difference step of the design-point search, in standard-normal units
 FORM_STEP = 1e-3
 Z95 = float(stats.norm.ppf(0.975))
@@ -166,7 +177,10 @@ class UncertainInput:
         x = np.asarray(x, float)
         p = (frozen.cdf(x) - self.lower_mass) / mass
         q = (frozen.sf(x) - self.upper_mass) / mass
-        return np.where(p <= 0.5, stats.norm.ppf(np.clip(p, 0, 1)), -stats.norm.ppf(np.clip(q, 0, 1)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(p <= 0.5, stats.norm.ppf(np.clip(p, 0, 1)), -stats.norm.ppf(np.clip(q, 0, 1)))
+        # a value beyond the last representable tail (p or q underflowed to 0): the score's end, not +-inf
+        return np.clip(z, -NORMAL_SCORE_LIMIT, NORMAL_SCORE_LIMIT)
 
 
 @dataclass(frozen=True)
@@ -278,6 +292,12 @@ def _parse_input(key: str, entry) -> UncertainInput:
     if not valid or not np.all(np.isfinite(quartiles)):
         raise ScenarioError(f"{where}: bad parameters for {name}: "
                             f"{', '.join(f'{k}={v:g}' for k, v in ordered)}")
+    spread = float(quartiles[2] - quartiles[0])
+    if not spread > MIN_RELATIVE_SPREAD * abs(float(quartiles[1])):
+        raise ScenarioError(f"{where}: {name}({', '.join(f'{k}={v:g}' for k, v in ordered)}) is one value "
+                            f"({float(quartiles[1]):g}) to double precision (interquartile range {spread:.3g}, below "
+                            f"{MIN_RELATIVE_SPREAD:g} of the median): widen it (scale), or fix the key with --set "
+                            f"{key}=VALUE")
     lower, _, upper, _ = key_domain(key)
     lower_mass = float(frozen.cdf(lower)) if math.isfinite(lower) else 0.0
     upper_mass = float(frozen.sf(upper)) if math.isfinite(upper) else 0.0
@@ -475,6 +495,8 @@ class _SampleStore:
         self.handle = None
         if self.path is None:
             return
+        if self.path.exists() and not self.path.is_file():  # a FIFO would block the read forever
+            raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
         if self.path.is_file():
             for line in self.path.read_bytes().split(b"\n"):
                 try:
@@ -503,8 +525,15 @@ class _SampleStore:
                       "allowable": float(allowable[i]), "error": errors[i]}
             self.done[sid] = record
             lines.append(json.dumps(record, allow_nan=True) + "\n")
-        self.handle.write("".join(lines))
-        self.handle.flush()
+        try:
+            self.handle.write("".join(lines))
+            self.handle.flush()
+        except OSError as exc:
+            from ..io import OutputFailure
+
+            raise OutputFailure(f"--store {self.path}: cannot add samples ({exc.strerror or exc}); the samples "
+                                "stored before are kept: free some space, then rerun the same command to "
+                                "resume") from None
 
     def close(self) -> None:
         if self.handle:
@@ -604,9 +633,15 @@ def clopper_pearson_interval(failures: int, samples: int, level: float = 0.95) -
 
 
 def _mc_estimate(fail: np.ndarray) -> dict:
+    """Monte Carlo ``p = k / n``; its 95 % interval is Wilson's, except with no (or every) sample over, where it
+    is the exact Clopper-Pearson one (``[0, 1 - 0.025^(1/n)]`` for k = 0, ~3.7 / n; the rule of three's 3 / n is the
+    one-sided 95 % bound): an interval of 0 .. 0 would claim a certainty that n samples cannot give."""
     n, k = int(fail.size), int(fail.sum())
     p = k / n if n else math.nan
-    return {"probability": p, "samples": n, "failures": k, "ci95": list(wilson_interval(k, n)),
+    exact = n > 0 and k in (0, n)
+    interval = clopper_pearson_interval(k, n) if exact else wilson_interval(k, n)
+    return {"probability": p, "samples": n, "failures": k, "ci95": list(interval),
+            "ci95_method": "Clopper-Pearson" if exact else "Wilson",
             "ci95_wilson": list(wilson_interval(k, n)), "ci95_clopper_pearson": list(clopper_pearson_interval(k, n)),
             "cov": math.sqrt((1 - p) / (n * p)) if n and p > 0 else math.inf}
 
@@ -615,7 +650,11 @@ def _is_estimate(terms: np.ndarray) -> dict:
     n = int(terms.size)
     p = float(terms.mean()) if n else math.nan
     se = float(terms.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
-    return {"probability": p, "samples": n, "failures": int(np.count_nonzero(terms)),
+    hits = int(np.count_nonzero(terms))
+    if hits == 0:  # no importance sample over: the normal approximation's 0 .. 0 means nothing, so no interval
+        return {"probability": p, "samples": n, "failures": 0, "ci95": [0.0, math.nan], "ci95_method": "undefined",
+                "standard_error": math.nan, "cov": math.inf}
+    return {"probability": p, "samples": n, "failures": hits, "ci95_method": "normal approximation",
             "ci95": [max(0.0, p - Z95 * se), p + Z95 * se], "standard_error": se,
             "cov": se / p if p > 0 else math.inf}
 
@@ -630,8 +669,10 @@ def _convergence(values: np.ndarray, estimate: Callable[[np.ndarray], dict]) -> 
 def _spearman(x: np.ndarray, y: np.ndarray, keys: Sequence[str]) -> dict:
     out = {}
     for j, key in enumerate(keys):
-        if x.shape[0] < 3 or np.ptp(x[:, j]) == 0 or np.ptp(y) == 0:
-            out[key] = {"spearman": math.nan, "p_value": math.nan}
+        why = ("fewer than 3 samples" if x.shape[0] < 3 else "constant input" if np.ptp(x[:, j]) == 0
+               else "constant output" if np.ptp(y) == 0 else "")
+        if why:  # a rank correlation with a constant is undefined (0 / 0), not a number
+            out[key] = {"spearman": math.nan, "p_value": math.nan, "undefined": why}
             continue
         res = stats.spearmanr(x[:, j], y)
         out[key] = {"spearman": float(res.statistic), "p_value": float(res.pvalue)}
@@ -658,6 +699,8 @@ class ReliabilityResult:
     allowable: float  #: the nominal scenario's allowable stress [Pa]
     seed: int
     inputs: dict  #: key -> {"dist", params..., "truncated_mass"}
+    ci95_method: str = "Wilson"  #: "Wilson", "Clopper-Pearson" (no or every sample over), "normal approximation"
+    note: str = ""  #: e.g. why "auto" kept the Monte Carlo estimate
     ci95_wilson: tuple | None = None
     ci95_clopper_pearson: tuple | None = None
     design_point: dict | None = None  #: importance: {"x": {key: value}, "u": [...], "beta", "form_probability", ...}
@@ -675,7 +718,8 @@ class ReliabilityResult:
         return jsonable({
             "probability": self.probability, "ci95": list(self.ci95), "samples": self.samples, "cov": self.cov,
             "method": self.method, "importance": self.importance, "convergence": self.convergence,
-            "failures": self.failures, "ci95_wilson": self.ci95_wilson,
+            "failures": self.failures, "ci95_method": self.ci95_method, "note": self.note,
+            "ci95_wilson": self.ci95_wilson,
             "ci95_clopper_pearson": self.ci95_clopper_pearson, "design_point": self.design_point,
             "monte_carlo": self.monte_carlo, "scenario": self.scenario, "engine": self.engine,
             "settings": self.settings, "allowable": self.allowable, "seed": self.seed, "inputs": self.inputs,
@@ -686,8 +730,15 @@ class ReliabilityResult:
 
     def summary(self) -> str:
         lo, hi = self.ci95
-        return (f"P(root stress > {self.allowable / 1e6:g} MPa) = {self.probability:.4g} (95 % CI {lo:.4g} .. "
-                f"{hi:.4g}, cov {self.cov:.3g}; {self.method}, {self.samples} samples, {self.failures} over)")
+        if math.isfinite(hi):
+            how = f", {self.ci95_method}" if self.ci95_method == "Clopper-Pearson" else ""
+            interval = f"95 % CI {lo:.4g} .. {hi:.4g}{how}"
+        else:
+            interval = "95 % CI undefined: no sample over the allowable"
+        cov = f"cov {self.cov:.3g}" if math.isfinite(self.cov) else "cov undefined"
+        text = (f"P(root stress > {self.allowable / 1e6:g} MPa) = {self.probability:.4g} ({interval}, {cov}; "
+                f"{self.method}, {self.samples} samples, {self.failures} over)")
+        return text + (f"\n  note: {self.note}" if self.note else "")
 
 
 # ============================================================================================== design point
@@ -765,9 +816,7 @@ def reliability(scenario: Scenario, spec: UncertainSpec | Mapping, samples: int,
         spec = parse_uncertain(spec)
     if method not in ("auto", "monte-carlo", "importance"):
         raise CrossvalError(f"reliability: method must be auto, monte-carlo or importance, got {method!r}")
-    if int(samples) < 1:
-        raise CrossvalError(f"reliability: samples must be >= 1, got {samples}")
-    samples = int(samples)
+    samples, seed = check_study_size(samples, seed, spec.dimension, what="reliability: ")
     resolved = _settings_for(engine, scenario, settings)
     evaluator = _Evaluator(scenario, spec, engine, resolved, batch, workers, store, progress, quantum)
     inputs = {i.key: {"dist": i.dist, **dict(i.params), "truncated_mass": i.truncated_mass} for i in spec.inputs}
@@ -783,12 +832,44 @@ def reliability(scenario: Scenario, spec: UncertainSpec | Mapping, samples: int,
                              engine, resolved)
         result = _importance(spec, evaluator, samples, seed, np.array(point["u"]))
         result["design_point"] = point
+        if mc is not None and result["estimate"]["failures"] == 0:
+            mc["note"] = (f"importance sampling at the design point (beta {point['beta']:.3g}) found no sample over "
+                          "the allowable either: the Monte Carlo estimate and its exact interval are kept")
+            mc["design_point"] = point
+            return _finish(mc, "monte-carlo", evaluator, start, common)
         if mc is not None:
             result["monte_carlo"] = {k: v for k, v in mc["estimate"].items()}
             result["failed_runs"] += mc["failed_runs"]
         return _finish(result, "importance", evaluator, start, common)
     finally:
         evaluator.store.close()
+
+
+def _physical_memory() -> int | None:
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_study_size(samples, seed, dimension: int = 1, what: str = "") -> tuple[int, int]:
+    """``(samples, seed)`` as ints, or CrossvalError before anything runs: a count below 1 or above
+    :data:`MAX_SAMPLES` (or whose arrays would not fit in half this machine's memory), a seed numpy refuses."""
+    opt = (lambda name: f"{what}{name}") if what else (lambda name: f"--{name}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or int(samples) < 1:
+        raise CrossvalError(f"{opt('samples')} {samples}: must be an integer >= 1, e.g. --samples 10000")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
+        raise CrossvalError(f"{opt('seed')} {seed}: must be an integer >= 0 (numpy's random seeds are "
+                            "non-negative), e.g. --seed 0")
+    samples = int(samples)
+    need = samples * (SAMPLE_BYTES + 32 * max(1, int(dimension)))
+    memory = _physical_memory()
+    if samples > MAX_SAMPLES or (memory and need > memory // 2):
+        hours = samples * 0.5e-3 / 3600
+        raise CrossvalError(f"{opt('samples')} {samples}: beyond the limit of {MAX_SAMPLES:,} samples (~{hours:.3g} h "
+                            f"of one core at ~0.5 ms a drop, ~{need / 2**30:.3g} GiB of sample arrays); for a small "
+                            "probability use --method importance, which needs thousands of samples")
+    return samples, int(seed)
 
 
 def _limit_state(evaluated) -> np.ndarray:
@@ -829,6 +910,7 @@ def _finish(run: dict, method: str, evaluator: _Evaluator, start: float, common:
             importance[key]["note"] = "spearman over the importance samples (not the input distribution)"
     return ReliabilityResult(
         method=method, probability=est["probability"], ci95=tuple(est["ci95"]), samples=est["samples"],
+        ci95_method=est.get("ci95_method", "Wilson"), note=run.get("note", ""),
         failures=est["failures"], cov=est["cov"], convergence=run["convergence"], importance=importance,
         ci95_wilson=tuple(est["ci95_wilson"]) if "ci95_wilson" in est else None,
         ci95_clopper_pearson=tuple(est["ci95_clopper_pearson"]) if "ci95_clopper_pearson" in est else None,
@@ -860,19 +942,31 @@ def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, An
                     settings: Mapping[str, Any] | None = None) -> int:
     """``crossval reliability SCENARIO --samples N``: the scenario's ``[uncertain]`` table, or ``uncertain`` (a
     table, or a TOML file holding one); prints the estimate and the inputs' importance, optionally a JSON file."""
-    from ..io import atomic_write_text
+    from ..io import atomic_write_text, check_writable
 
+    samples, seed = check_study_size(samples, seed)
+    if store is not None:  # the outputs before anything runs: a folder, a FIFO, a device, read-only, ulimit -f
+        # past ``ulimit -f``: no room for one chunk of records (a store filling up during the run keeps its
+        # samples, and a rerun resumes)
+        check_writable(store, "--store", kind="append", size=min(samples, EVAL_CHUNK) * SAMPLE_RECORD_BYTES)
+    if json_path is not None:
+        check_writable(json_path, "--json")
     scn = scenario_mod.load(scenario_name, overrides)
     if isinstance(uncertain, (str, Path)):
         uncertain = uncertain_table_from_file(uncertain)
     table = uncertain if uncertain is not None else getattr(scn, "uncertain", None)
     if not table:
         raise ScenarioError(f"scenario {scn.name}: no [uncertain] table (add one, or pass --uncertain FILE.toml)")
+    spec = parse_uncertain(table)
+    check_study_size(samples, seed, spec.dimension)
+    table = spec
     result = reliability(scn, table, samples, engine=engine, seed=seed, batch=batch, store=store,
                          progress=progress, method=method, workers=workers, settings=settings)
     print(result.summary())
     for key, value in result.importance.items():
-        print(f"  {key}: Spearman {value['spearman']:+.3f}")
+        rho = value["spearman"]
+        text = f"{rho:+.3f}" if math.isfinite(rho) else f"undefined ({value.get('undefined') or 'constant'})"
+        print(f"  {key}: Spearman {text}")
     if json_path:
         atomic_write_text(json_path, json.dumps(result.to_json(), indent=2, allow_nan=True) + "\n")
     return 0

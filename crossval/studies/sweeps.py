@@ -13,6 +13,7 @@ import multiprocessing
 import os
 import select
 import signal
+import stat
 import sys
 import threading
 import time
@@ -243,6 +244,11 @@ MAX_CASES = 100_000
 MAX_WORKERS_PER_CORE = 8
 #: seconds to reach a dask scheduler before ``--scheduler`` is reported unreachable
 DASK_CONNECT_TIMEOUT_S = 10
+#: the whole handshake with a scheduler (connect, dask's hello, the client's start) is given up after
+#: DASK_CONNECT_TIMEOUT_S plus this margin, whatever the other end does (accepts and never answers, speaks HTTP)
+DASK_HANDSHAKE_MARGIN_S = 2
+#: an upper estimate of one sweep record's bytes in a store (measured ~780 on the paper's drop), for ``ulimit -f``
+STORE_RECORD_BYTES = 1024
 #: ``sweep`` checks every case's scenario before starting; the engine settings (stability, step and memory
 #: limits: ~20 ms a case for fem) are checked on every case up to this many, else on the grid's corners
 FULL_SETTINGS_CHECK = 64
@@ -350,7 +356,14 @@ class _Store:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
-            self.fd = os.open(self.path, flags, 0o666)  # the umask applies, as for any new file
+            if self.path.exists() and not self.path.is_file():  # a FIFO's open or read would block forever
+                raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
+            self.fd = os.open(self.path, flags | getattr(os, "O_NONBLOCK", 0), 0o666)  # the umask applies
+            if not stat.S_ISREG(os.fstat(self.fd).st_mode):  # swapped in since the check
+                os.close(self.fd)
+                self.fd = None
+                raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
+            os.set_blocking(self.fd, True)
         except OSError as exc:
             raise CrossvalError(f"--store {self.path}: cannot open it ({exc.strerror or exc}); "
                                 "choose another file") from None
@@ -496,10 +509,12 @@ _CASE_STATE = None
 
 
 def _worker_init(parent_pid: int, state) -> None:
-    """Worker initializer: SIGINT ignored (Ctrl-C reaches the whole process group, the parent decides what
-    stops); exit when the parent is gone; the shared case states."""
+    """Worker initializer: SIGINT and SIGHUP ignored (Ctrl-C and a closed terminal reach the whole process group,
+    the parent decides what stops); exit when the parent is gone; the shared case states."""
     global _CASE_STATE
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
     _CASE_STATE = state
     _exit_with(parent_pid)
 
@@ -724,13 +739,58 @@ def _dask_client(workers: int | None, scheduler):
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise CrossvalError(f"--scheduler: expected an address such as tcp://host:8786, got {scheduler!r}")
     _probe_scheduler(scheduler)  # an address nobody answers fails at once, not after dask's connect timeout
-    try:
-        client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
-    except Exception as exc:
-        raise CrossvalError(f"--scheduler {scheduler}: no dask scheduler reached within {DASK_CONNECT_TIMEOUT_S} s "
-                            f"({_one_line(f'{type(exc).__name__}: {exc}')}); start one (dask scheduler) or fix the "
-                            "address") from None
+    client = _connect_bounded(Client, scheduler)
     return client, client.close
+
+
+def _scheduler_failure(exc: BaseException | None) -> str:
+    """Why a scheduler address gave no client, in words: never dask's own text of a garbled reply (an HTTP
+    server's bytes read as a frame length give 'Unable to allocate 3.07 EiB')."""
+    if exc is None or isinstance(exc, (TimeoutError, concurrent.futures.TimeoutError)):
+        return f"no answer within {DASK_CONNECT_TIMEOUT_S} s"
+    if isinstance(exc, (MemoryError, OverflowError, ValueError, TypeError, KeyError, UnicodeError, EOFError)) \
+            or type(exc).__module__.startswith(("msgpack", "pickle", "struct")):
+        return "it answers, but not in dask's protocol: another service on that port?"
+    if isinstance(exc, OSError) or "Comm" in type(exc).__name__:
+        return "the connection closed during the handshake"
+    text = _one_line(f"{type(exc).__name__}: {exc}")
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _connect_bounded(Client, scheduler: str):
+    """``Client(scheduler)`` within DASK_CONNECT_TIMEOUT_S + DASK_HANDSHAKE_MARGIN_S, or CrossvalError.
+
+    dask's ``timeout`` covers reaching the address; a peer that accepts and then says nothing (or says something
+    else than dask's protocol) can hold the handshake for minutes. The Client is made on a daemon thread and
+    given up on when the deadline passes (a client that connects after it is closed there)."""
+    outcome: dict = {}
+    lock = threading.Lock()  # the connecting thread and the deadline agree on who owns a late client
+
+    def connect() -> None:
+        try:
+            client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
+        except BaseException as exc:  # noqa: BLE001 - reported as one line below
+            with lock:
+                outcome.setdefault("error", exc)
+        else:
+            with lock:
+                late = "error" in outcome  # the deadline passed: nobody will use it
+                if not late:
+                    outcome["client"] = client
+            if late:
+                with contextlib.suppress(Exception):
+                    client.close(timeout=1)
+
+    thread = threading.Thread(target=connect, name="crossval-dask-connect", daemon=True)
+    thread.start()
+    thread.join(DASK_CONNECT_TIMEOUT_S + DASK_HANDSHAKE_MARGIN_S)
+    with lock:
+        if not outcome:
+            outcome["error"] = None  # no answer in time
+    if "client" in outcome:
+        return outcome["client"]
+    raise CrossvalError(f"--scheduler {scheduler}: no dask scheduler reached ({_scheduler_failure(outcome['error'])});"
+                        " start one (dask scheduler) or fix the address")
 
 
 def _probe_scheduler(address: str) -> None:
@@ -1128,8 +1188,9 @@ def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence
     """
     scenario_mod.scenario_path(scenario_name)  # an unknown scenario is a usage error, before any worker starts
     _check_executor(executor, workers, scheduler)
-    if store is not None:
-        check_writable(store, "--store", kind="append")
+    if store is not None:  # a file past ``ulimit -f`` (no room for one record) is refused too; a store that
+        # fills up during the run keeps its whole records and says so (exit 1), and a rerun resumes
+        check_writable(store, "--store", kind="append", size=STORE_RECORD_BYTES)
     if csv is not None:
         check_writable(csv, "--csv")
     axes = _grid_axes(grid)
