@@ -148,7 +148,9 @@ def _mutation(draw, command: str) -> list[str]:
         return ["--durations", draw(st.sampled_from(["0.001,0.003", "0.001", "0,1", "-1,2", "x", "1e-300,1e-299",
                                                      "0.001,nan", "", "1e9,2e9", "0.002,0.004,0.008"]))]
     if kind == "engine":
-        return ["--engines" if command in ("compare", "dbc") else "--engine",
+        if command == "dbc":  # a valid boundary on another engine is a costly run, not bad input (~8 drops each)
+            return ["--engines", draw(st.sampled_from(["fem", "nope", "fem,nope", ",", "fem,,fem", "mujoco-"]))]
+        return ["--engines" if command == "compare" else "--engine",
                 draw(st.sampled_from(ENGINE_NAMES + ["fem,nope", ",", "fem,,ifdm"]))]
     if kind == "count":
         return ["--count", draw(st.sampled_from(["0", "-1", "1", "30", "1000000", "1e3", "abc", "nan", ""]))]
