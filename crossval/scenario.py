@@ -480,7 +480,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         raise ScenarioError(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
                             "(use a fraction below 1, e.g. 0.02 for 2 %)")
     _check_excitation(sections["excitation"], sections["drop"])
-    _check_proportions(sections["main_body"], cushion, beam, sections["excitation"])
+    _check_proportions(sections["main_body"], cushion, beam, sections["excitation"], sections["drop"])
     coupling = _coerce("coupling", data.get("coupling", "two-way"), "str")
     if coupling not in COUPLING_MODES:
         raise ScenarioError(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")
@@ -556,7 +556,8 @@ def parse_acceptance(table: Any) -> dict[str, dict[str, float]]:
     return out
 
 
-def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excitation: Excitation) -> None:
+def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excitation: Excitation,
+                       drop: Drop) -> None:
     """Bounds between inputs (each single input is bounded in :func:`_coerce`): one-line ScenarioError."""
     if beam.section == "rectangle" and beam.width > MAX_WIDTH_RATIO * beam.length:
         raise ScenarioError(f"beam.width: {beam.width:g} m is more than {MAX_WIDTH_RATIO:g} times beam.length "
@@ -568,11 +569,18 @@ def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excita
             raise ScenarioError(f"beam.{key}: {getattr(beam, key):g} Pa is not below beam.youngs_modulus "
                                 f"({beam.youngs_modulus:g} Pa), a strain of 100 % or more; check the units (Pa)")
     if not excitation.prescribed and cushion.damping > 0:
-        stiffness = cushion.k0
         if cushion.curve_table:  # k0 is unused with a curve: the curve's stiffest segment (the most lenient)
             table = np.asarray(cushion.curve_table, dtype=float)
-            stiffness = max(stiffness, float(np.max(np.diff(table[:, 1]) / np.diff(table[:, 0]))))
-        ratio = cushion.damping / (2.0 * math.sqrt(stiffness * main_body.mass))
+            stiffness = float(np.max(np.diff(table[:, 1]) / np.diff(table[:, 0])))
+        else:  # the cubic law's tangent k0 + 3 e y^2 where it has stored the drop's energy (its stiffest in the
+            # impact: a pure cubic, k0 = 0, is not refused for any damping)
+            energy = main_body.mass * drop.gravity * drop.height
+            if cushion.e > 0:
+                y2 = (math.sqrt(cushion.k0**2 / 4 + cushion.e * energy) - cushion.k0 / 2) / (cushion.e / 2)
+            else:
+                y2 = 2 * energy / cushion.k0 if cushion.k0 > 0 else 0.0
+            stiffness = cushion.k0 + 3 * cushion.e * y2
+        ratio = cushion.damping / (2.0 * math.sqrt(stiffness * main_body.mass)) if stiffness > 0 else 0.0
         if not ratio <= MAX_CUSHION_DAMPING_RATIO:
             raise ScenarioError(f"cushion.damping: {cushion.damping:g} N s/m is {ratio:.3g} times the cushion's "
                                 f"critical damping 2 sqrt(k m1) (at most {MAX_CUSHION_DAMPING_RATIO:g}: beyond, the "
