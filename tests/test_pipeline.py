@@ -34,7 +34,9 @@ def quick_report(tmp_path_factory):
     folder = tmp_path_factory.mktemp("reports")
     broken = folder / "broken_ifdm.toml"
     text = (scenario.MODELS_DIR / "tip_mass_10g.toml").read_text()
+    hostile = '<script>alert(1)</script> ![x](http://example.invalid/x.png)'  # a description is the user's text
     broken.write_text(text.replace('name = "tip_mass_10g"', 'name = "broken_ifdm"')
+                      .replace('description = "Fig. 6 tip-mass study: m2 = 0.01 kg"', f"description = '{hostile}'")
                       + "\n[engines.ifdm]\ndt = 1e-30\n")
     code = pipeline.run_all(reports_dir=folder, scenarios=["hao_chen_2015", str(broken)],
                             engine_names="fem,ifdm", quick=True)
@@ -53,6 +55,9 @@ def test_all_writes_index_pages_and_figures(quick_report):
     for png in pngs:
         assert png.read_bytes()[:8] == PNG_SIGNATURE
     assert not list(folder.rglob("*.tmp"))  # atomic writes leave no temporaries
+    for page in ("index.md", "broken_ifdm.md"):  # the user's description is inert text, not HTML or an image
+        text = (folder / page).read_text()
+        assert "<script>" not in text and "![x]" not in text and "&lt;script&gt;" in text, page
 
 
 def test_failed_engine_is_reported_and_the_rest_goes_on(quick_report):

@@ -11,7 +11,7 @@ from ..compare import stress_decisions
 from ..engines import REFERENCES
 from ..result import COMPARED, settings_text
 from .scenario_page import grouped_warnings
-from .render import LABEL, VERDICT, claim_text, markdown_table, pair_verdict, percent
+from .render import LABEL, VERDICT, claim_text, markdown_table, pair_verdict, percent, plain_text
 
 LINEAR, LARGE = REFERENCES["linear"], REFERENCES["large-rotation"]
 
@@ -262,5 +262,5 @@ def index_markdown(runset) -> str:
     if runset.studies:
         out.append("- [Studies beyond the paper: convergence, accuracy vs cost, design answers](studies.md)\n")
     for name, runs in runset.runs.items():
-        out.append(f"- [{name}]({name}.md): {runs.scenario.description}\n")
+        out.append(f"- [{name}]({name}.md): {plain_text(runs.scenario.description)}\n")
     return "".join(out)

@@ -80,6 +80,16 @@ def percent(value: float, digits: int = 3) -> str:
     return "–" if value is None or not math.isfinite(value) else f"{100 * value:.{digits}f} %"
 
 
+def plain_text(text: str) -> str:
+    """A user's free text (a scenario's ``description``) as inert markdown on one line: HTML escaped (no
+    ``<script>``, no remote ``<img>``), markdown's link, image, emphasis, code and table characters backslashed."""
+    import html
+    import re
+
+    one_line = " ".join(str(text).split())
+    return re.sub(r"([\\`*_\[\]!|#~])", r"\\\1", html.escape(one_line, quote=False))
+
+
 def markdown_table(header: list[str], rows: list[list]) -> str:
     """A markdown table; a '|' inside a cell is replaced so the columns stay put."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]

@@ -14,13 +14,13 @@ from ..io import atomic_write_text
 from ..reference.modes import PAPER_TABLE3_HZ
 from ..result import CHANNELS, COMPARED, settings_text
 from ..compare import requirements, stress_decisions
-from .render import (DISPLAY, LABEL, VERDICT, claim_text, engine_style, markdown_table, pair_verdict, percent, pyplot,
-                     requirement_text, save_figure, thin, with_uncertainty)
+from .render import (DISPLAY, LABEL, VERDICT, claim_text, engine_style, markdown_table, pair_verdict, percent,
+                     plain_text, pyplot, requirement_text, save_figure, thin, with_uncertainty)
 
 
 def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) -> list[Path]:
     scn = runs.scenario
-    out = [f"# {scn.name}\n\n{scn.description}\n\nScenario file: `{Path(scn.source).name}`"
+    out = [f"# {scn.name}\n\n{plain_text(scn.description)}\n\nScenario file: `{Path(scn.source).name}`"
            + (f" · excitation: {scn.excitation.kind}\n" if scn.excitation.prescribed else
               f" · contact: {scn.cushion.contact} · coupling: {scn.coupling}\n")]
     for (code, message), names in grouped_warnings(runs.warnings):
