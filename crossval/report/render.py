@@ -87,7 +87,8 @@ def plain_text(text: str) -> str:
     import re
 
     one_line = " ".join(str(text).split())
-    return re.sub(r"([\\`*_\[\]!|#~])", r"\\\1", html.escape(one_line, quote=False))
+    escaped = re.sub(r"([\\`*_\[\]!|#])", r"\\\1", html.escape(one_line, quote=False))
+    return escaped.replace("~~", "\\~\\~")  # strikethrough; a single ~ (w/L ~ 10 %) is plain text
 
 
 def markdown_table(header: list[str], rows: list[list]) -> str:
