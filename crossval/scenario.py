@@ -382,10 +382,11 @@ _BOUNDS = {
 #: 0) and whose transverse plate modes no beam engine has
 MAX_WIDTH_RATIO = 10.0
 #: the cushion's viscous damping at most this many times its critical damping 2 sqrt(k m1): real foams are
-#: 0.05-0.5 of it, hydraulic buffers ~1; at 100 the cushion is a rigid dashpot that stops the body in m1/c, under
-#: 1/200 of a radian of its own period, and the numbers say nothing about the cushion law (and, at 1e12 N s/m,
-#: about anything: the engines fail or return noise)
-MAX_CUSHION_DAMPING_RATIO = 100.0
+#: 0.05-0.5 of it, hydraulic buffers ~1; already at 100 the cushion is a rigid dashpot that stops the body in m1/c.
+#: The cushion solve is tested to 1000 times critical (tests/test_cushion_solve.py); 1e4 leaves it a decade and
+#: still refuses what only a typo gives (1e12 N s/m on a 1 kg product is ~1e8 times critical: the engines fail
+#: or return noise)
+MAX_CUSHION_DAMPING_RATIO = 1e4
 #: the dimensions each section needs (> 0)
 _SECTION_KEYS = {"circle": ("radius",), "tube": ("outer_radius", "inner_radius"), "rectangle": ("width", "height")}
 
@@ -563,11 +564,6 @@ def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excita
         raise ScenarioError(f"beam.width: {beam.width:g} m is more than {MAX_WIDTH_RATIO:g} times beam.length "
                             f"({beam.length:g} m): that is a clamped plate, not a cantilever strip; give the strip's "
                             "width across the bending plane")
-    for key in ("allowable_stress", "elastic_limit"):
-        # a stress limit at or above the Young's modulus is an elastic strain of 100 %: no solid has one
-        if getattr(beam, key) >= beam.youngs_modulus:
-            raise ScenarioError(f"beam.{key}: {getattr(beam, key):g} Pa is not below beam.youngs_modulus "
-                                f"({beam.youngs_modulus:g} Pa), a strain of 100 % or more; check the units (Pa)")
     if not excitation.prescribed and cushion.damping > 0:
         if cushion.curve_table:  # k0 is unused with a curve: the curve's stiffest segment (the most lenient)
             table = np.asarray(cushion.curve_table, dtype=float)
@@ -583,8 +579,8 @@ def _check_proportions(main_body: MainBody, cushion: Cushion, beam: Beam, excita
         ratio = cushion.damping / (2.0 * math.sqrt(stiffness * main_body.mass)) if stiffness > 0 else 0.0
         if not ratio <= MAX_CUSHION_DAMPING_RATIO:
             raise ScenarioError(f"cushion.damping: {cushion.damping:g} N s/m is {ratio:.3g} times the cushion's "
-                                f"critical damping 2 sqrt(k m1) (at most {MAX_CUSHION_DAMPING_RATIO:g}: beyond, the "
-                                "cushion is a rigid dashpot); real cushions are 0.05-1 times critical")
+                                f"critical damping 2 sqrt(k m1) (at most {MAX_CUSHION_DAMPING_RATIO:g}: the cushion "
+                                "would be a rigid dashpot); real cushions are 0.05-1 times critical")
 
 
 def _check_tolerances(tolerances: Mapping) -> None:

@@ -254,10 +254,14 @@ def test_no_c_compiler_means_the_python_callback(monkeypatch, product):
 
 
 def test_a_law_without_a_value_is_named_not_blamed_on_the_library():
-    """A curve given inline (``curve_table``, not loaded from a file, so no (0, 0) prepended) that starts beyond
-    zero has no Python value below its first point: the guard says so instead of blaming the library."""
-    curve = twin_scenarios.foam_curve()[1:]
-    scn = twin_scenarios.foam_tube_product(curve=curve, duration=0.005)
+    """A law that starts beyond zero has no Python value below its first point: the guard says so instead of
+    blaming the library. The loader prepends (0, 0) to every curve (a file's or an inline ``curve_table``), so
+    such a law is built past it, as a plugin or future loader could: the cushion replaced on a loaded product."""
+    import dataclasses
+
+    scn = twin_scenarios.foam_tube_product(duration=0.005)
+    curve = tuple(row for row in scn.cushion.curve_table if row[0] > 0)
+    scn = dataclasses.replace(scn, cushion=dataclasses.replace(scn.cushion, curve_table=curve))
     with pytest.raises(EngineFailure, match=r"the law \(Cushion\.force\) is not finite at .*\(does it start at "
                                             r"\(0, 0\)\?\)") as info:
         engines.get("mujoco").run(scn, {**CHEAP["mujoco"], "callback": "c"})

@@ -257,10 +257,9 @@ def test_curve_table_from_code_still_works():
     ("main_body.mass", 1e-300, "main_body.mass"),
     ("beam.tip_mass", 1e300, "beam.tip_mass"),
     ("beam.allowable_stress", 1e300, "beam.allowable_stress"),
-    ("beam.allowable_stress", 3e11, "beam.allowable_stress"),  # above E = 2e11 (and 100 GPa)
+    ("beam.allowable_stress", 3e11, "beam.allowable_stress"),  # above 100 GPa
     ("beam.elastic_limit", 1e300, "beam.elastic_limit"),
     ("beam.youngs_modulus", 1e300, "beam.youngs_modulus"),
-    ("beam.youngs_modulus", 1e8, "beam.allowable_stress"),  # below the 150 MPa allowable: a 150 % strain
     ("beam.density", 1e300, "beam.density"),
 ])
 def test_nonsense_value_is_refused(key, value, match):
@@ -270,6 +269,16 @@ def test_nonsense_value_is_refused(key, value, match):
 @pytest.mark.parametrize("width", [1e12, 1e300])
 def test_strip_wider_than_a_plate_is_refused(width):
     _fails("rectangular_strip", "beam.width", {"beam.width": width})
+
+
+def test_heavy_but_tested_cushion_damping_and_a_soft_beam_still_load():
+    """1000 times critical is inside the cushion solve's tested envelope (tests/test_cushion_solve.py); a beam
+    softer than its allowable stress (an elastomer strip's strength exceeds its modulus) is the run-time
+    deflection check's to judge, not the loader's."""
+    base = scenario.load("hao_chen_2015")
+    critical = 2 * (base.cushion.k0 * base.main_body.mass) ** 0.5
+    scenario.load("hao_chen_2015", {"cushion.damping": 1000 * critical})
+    scenario.load("hao_chen_2015", {"beam.youngs_modulus": 1e8})
 
 
 def test_cushion_damping_of_a_pulse_is_not_judged_against_the_cushion():
