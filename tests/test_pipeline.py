@@ -208,3 +208,21 @@ def test_a_decision_near_the_allowable_is_flagged():
     assert not close.could_flip and close.within_requirement
     large = StressDecision("e", 146e6, 150e6, "fem", 148e6, 0.01)  # 2 MPa error, the other way: could flip
     assert not large.flipped and large.could_flip
+
+
+def test_a_long_drop_has_each_impact_found_for_its_zoom():
+    """physical_drop flies and lands again (docs/physics.md): the reference's main body touches the cushion twice
+    (0-32 ms and 731-763 ms, the flight time 2 v / g after the first rebound, measured on fem); the paper's drop
+    once, so it gets no zoom."""
+    from types import SimpleNamespace
+
+    from crossval import engines
+    from crossval.report.scenario_page import impact_windows
+
+    def windows(name):
+        scn = scenario.load(name)
+        return impact_windows(SimpleNamespace(reference=engines.get("fem").run(scn), scenario=scn))
+
+    (a0, b0), (a1, b1) = windows("physical_drop")
+    assert a0 < 1e-4 and 0.030 < b0 < 0.034 and 0.72 < a1 < 0.74 and 0.030 < b1 - a1 < 0.034
+    assert len(windows("hao_chen_2015")) == 1

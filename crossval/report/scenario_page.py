@@ -53,6 +53,15 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
                    f"![time histories](figures/{figure.name})\n\nRight column: an engine minus its reference on the "
                    "common time base; the shaded band is the requirement's band around the reference peak (the same "
                    "number that decides the verdict).\n")
+    impacts = impact_windows(runs)
+    if len(impacts) > 1:  # a long drop (bounce, flight, landing): each impact zoomed, the window shows none well
+        figure = figures / f"{scn.name}_impacts.png"
+        _impacts_figure(runs, impacts, figure, capabilities, order)
+        written.append(figure)
+        spans = ", ".join(f"{1e3 * a:.1f}-{1e3 * b:.1f} ms" for a, b in impacts)
+        out.append(f"\n## Each impact, zoomed\n\n![impacts](figures/{figure.name})\n\nThe {len(impacts)} contacts of "
+                   f"the reference's main body with the cushion ({spans}), each from just before it to as long again "
+                   "after it, every engine on the same axes.\n")
     out.append(_frequencies(runs))
     if runs.spectra:
         path = figures / f"{scn.name}_srs.png"
@@ -127,8 +136,8 @@ def _extrema(runs) -> str:
     out = ["\n## Table 1: extrema (largest absolute value, signed) and their times\n\n"
            "A reference value reads `value ± u_num`: its numerical uncertainty from three systematically refined "
            "runs (grid convergence index, Roache's safety factor 1.25, or 3 where the observed order is off the "
-           "formal one; of the peaks between samples, plus the finest run's sampling deficit). `± ≤u (bound)`: the three "
-           "runs are not in the asymptotic range, so u bounds the error without estimating it (measured 2 to 350 "
+           "formal one; of the peaks between samples, plus the finest run's sampling deficit). `± ≤u (bound)`: the "
+           "three runs are not in the asymptotic range, so u bounds the error without estimating it (measured 2 to 350 "
            "times the actual error on exact cases, docs/physics.md, \"Effectivity of u_num\").\n\n"]
     rows = []
     for engine, outcome in runs.outcomes.items():
@@ -306,6 +315,54 @@ def _history_figure(runs, path: Path, capabilities: dict, order) -> bool:
     fig.tight_layout()
     save_figure(fig, path)
     return True
+
+
+def impact_windows(runs) -> list[tuple[float, float]]:
+    """(start, end) [s] of each contact of the reference's main body with the cushion (compression ``main_disp``
+    > 0); none for a prescribed pulse (no cushion) or without a reference."""
+    ref = runs.reference
+    if ref is None or runs.scenario.excitation.prescribed or not ref.provides("main_disp"):
+        return []
+    pressed = np.asarray(ref["main_disp"]) > 0
+    edges = np.flatnonzero(np.diff(pressed.astype(np.int8)))
+    starts = [0] if pressed[0] else []
+    starts += [int(i) + 1 for i in edges if not pressed[i]]
+    ends = [int(i) for i in edges if pressed[i]] + ([pressed.size - 1] if pressed[-1] else [])
+    return [(float(ref.time[a]), float(ref.time[b])) for a, b in zip(starts, ends) if b > a]
+
+
+def _impacts_figure(runs, impacts, path: Path, capabilities: dict, order) -> None:
+    """Rows: the compared channels; columns: each impact, from a tenth of its contact before it to as long again
+    after it; every engine that ran."""
+    ok = {e: o.result for e, o in runs.outcomes.items() if o.ok}
+    plt = pyplot()
+    fig, axes = plt.subplots(len(COMPARED), len(impacts), figsize=(5.5 * len(impacts), 8.5), squeeze=False)
+    for column, (start, end) in enumerate(impacts):
+        lo, hi = start - 0.1 * (end - start), end + (end - start)
+        for row, channel in enumerate(COMPARED):
+            scale, unit = DISPLAY[channel]
+            ax = axes[row, column]
+            for engine, result in ok.items():
+                if not result.provides(channel):
+                    continue
+                keep = (result.time >= lo) & (result.time <= hi)
+                color, style = engine_style(engine, capabilities.get(engine), order)
+                t, y = thin(result.time[keep], result[channel][keep])
+                ax.plot(t * 1e3, y * scale, linestyle=style, color=color, lw=1.1, label=engine)
+            ax.axvspan(start * 1e3, end * 1e3, color="0.85", alpha=0.4, lw=0)
+            ax.grid(alpha=0.3)
+            if column == 0:
+                ax.set_ylabel(f"{LABEL[channel]} [{unit}]")
+        axes[0, column].set_title(f"impact {column + 1}: contact {1e3 * start:.1f}-{1e3 * end:.1f} ms (shaded)",
+                                  fontsize=9)
+        axes[-1, column].set_xlabel("time after first contact [ms]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, title="engine", fontsize=7, title_fontsize=7, ncol=min(len(labels), 9),
+                   loc="lower center", bbox_to_anchor=(0.5, -0.04), frameon=False)
+    fig.suptitle(f"{runs.scenario.name}: each impact")
+    fig.tight_layout()
+    save_figure(fig, path)
 
 
 def _drift_figure(drift, failing, path: Path) -> None:
