@@ -218,3 +218,108 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# ---------------------------------------------------------------------------------------------- locks
+
+class Busy(Exception):
+    """:func:`lock_nowait`: another process holds a conflicting lock on the file."""
+
+
+def lock_nowait(fd: int, warning: str, shared: bool = False) -> bool:
+    """An ``flock`` on the open file ``fd``, taken without waiting; True when it is held (closing ``fd`` releases
+    it, and so does the death of the process: a killed run never leaves a stale lock).
+
+    Raises :class:`Busy` when another process holds a conflicting lock. Where locks are unavailable (no ``fcntl``
+    on Windows; ENOLCK or EOPNOTSUPP on some network file systems) ``warning`` is logged (one line on stderr,
+    ``{reason}`` replaced by why) and False returned: the caller runs unlocked. The approach of the sweep store
+    (``studies/sweeps.py``, ``_Store._lock``).
+    """
+    from .runtime import log
+
+    try:
+        import fcntl
+    except ImportError:  # no advisory locks here
+        log(warning.replace("{reason}", "no file locks on this system"))
+        return False
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise Busy() from None
+    except OSError as exc:
+        log(warning.replace("{reason}", _reason(exc)))
+        return False
+    return True
+
+
+#: the lock file of a folder a run writes into (``all --reports DIR``): holds the pid of the run that holds it
+LOCK_NAME = ".crossval.lock"
+
+
+def _holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+    except OSError:
+        return "?"
+    return text if text.isdigit() else "?"
+
+
+class FolderLock:
+    """An exclusive, non-blocking lock on a folder for a whole run: ``flock`` on ``FOLDER/.crossval.lock``
+    (created if missing, opened ``O_CLOEXEC`` so no child process inherits it), with this process's pid written
+    into it for the message a refused second run gets. The file stays; the lock goes with the process (closed or
+    killed), so it is never stale. Use as a context manager or :meth:`acquire` / :meth:`release`.
+
+    ``busy``: the :class:`CrossvalError` message when another process holds it, ``{pid}`` replaced by the
+    holder's pid (``?`` if it has not written it yet). ``what``: the option naming the folder, for the warning
+    when it cannot be locked (the run goes on unlocked) and the error when the lock file cannot be opened.
+    """
+
+    def __init__(self, folder, what: str, busy: str):
+        self.folder, self.what, self.busy = Path(folder), what, busy
+        self.path = self.folder / LOCK_NAME
+        self.fd: int | None = None
+
+    def acquire(self) -> "FolderLock":
+        if self.fd is not None:
+            return self
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0) \
+            | getattr(os, "O_NONBLOCK", 0)  # a FIFO put there must not block the open
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, flags, 0o666)
+        except OSError as exc:
+            raise CrossvalError(f"{self.what} {self.folder}: cannot open its lock file {self.path.name} "
+                                f"({_reason(exc)}); remove it or choose another folder") from None
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise CrossvalError(f"{self.what} {self.folder}: {self.path.name} is not a regular file; remove "
+                                    "it or choose another folder")
+            os.set_blocking(fd, True)
+            try:
+                locked = lock_nowait(fd, f"warning: {self.what} {self.folder}: cannot lock it ({{reason}}); do not "
+                                         "run two of these on it at once")
+            except Busy:
+                raise CrossvalError(self.busy.replace("{pid}", _holder(fd))) from None
+            if locked:
+                try:
+                    os.ftruncate(fd, 0)
+                    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                except OSError:  # the pid is for the message only
+                    pass
+        except BaseException:
+            os.close(fd)
+            raise
+        self.fd = fd
+        return self
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # releases the lock (the pid stays: only a holder's pid is ever read)
+            self.fd = None
+
+    def __enter__(self) -> "FolderLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

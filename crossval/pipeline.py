@@ -263,7 +263,29 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
     ``check``: write nothing; compare the committed ``results.json`` in ``reports_dir`` with a fresh run of its
     scenarios and engines (exit 1 on any difference beyond the baseline tolerance, naming it). ``require``:
     channel -> relative requirement (``--require``, ``compare.parse_require``) replacing each scenario's.
+
+    A run that writes holds :func:`reports_lock` on ``reports_dir`` from start to end: a second one on the same
+    folder is refused at once (:class:`CrossvalError`, exit 2) instead of interleaving its pages and index with
+    this one's. ``check`` takes no lock: it writes nothing (and works on a folder it cannot write), and each file
+    it reads is whole, since the writer replaces files atomically.
     """
+    if check:
+        return _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, check, require)
+    with reports_lock(reports_dir):
+        return _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, check, require)
+
+
+def reports_lock(reports_dir):
+    """The exclusive, non-blocking lock of ``all`` on its reports folder (``DIR/.crossval.lock``, an ``flock``
+    released when the process ends, killed or not); :meth:`~crossval.io.FolderLock.acquire` raises the one-line
+    :class:`CrossvalError` naming the folder and the holder's pid when another run holds it."""
+    from .io import FolderLock
+
+    return FolderLock(reports_dir, "--reports", f"--reports {reports_dir}: another crossval all is writing there "
+                                                "(pid {pid}); wait for it or choose another folder")
+
+
+def _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, check, require) -> int:
     import os
 
     from . import report

@@ -48,6 +48,7 @@ import hashlib
 import json
 import math
 import os
+import stat
 import sys
 import time
 from dataclasses import dataclass, field, fields
@@ -486,7 +487,13 @@ def study_key(scn: Scenario, engine: str, settings: Mapping[str, Any], keys: Seq
 class _SampleStore:
     """Append-only JSON-lines file of evaluated samples, keyed by the study (:func:`study_key`) and the sample's
     values; a torn or garbled line, and a record of another study (other content, settings or versions, or an
-    older format), is ignored (that sample runs again)."""
+    older format), is ignored (that sample runs again).
+
+    Locked against a second run the way the sweep store is: an ``flock`` on the store itself
+    (:func:`crossval.io.lock_nowait`), taken without waiting and held until :meth:`close` (or the process's end,
+    so a killed run leaves no stale lock); a second run on the same store is refused at once, since it would
+    evaluate the same samples again and append them twice. Where locks are unavailable it runs unlocked, with a
+    warning."""
 
     def __init__(self, path, study: str):
         self.path = Path(path) if path else None
@@ -497,20 +504,50 @@ class _SampleStore:
             return
         if self.path.exists() and not self.path.is_file():  # a FIFO would block the read forever
             raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
-        if self.path.is_file():
-            for line in self.path.read_bytes().split(b"\n"):
-                try:
-                    record = json.loads(line)
-                except (ValueError, RecursionError):  # torn, not UTF-8, not JSON
-                    continue
-                if isinstance(record, dict) and record.get("study") == study and isinstance(record.get("id"), str) \
-                        and isinstance(record.get("peak"), (int, float)) and isinstance(record.get("error"), str):
-                    self.done[record["id"]] = record
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        torn = self.path.is_file() and self.path.stat().st_size and not self.path.read_bytes().endswith(b"\n")
-        self.handle = self.path.open("a", encoding="utf-8")
-        if torn:
-            self.handle.write("\n")
+        from ..io import Busy, lock_nowait
+
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
+            fd = os.open(self.path, flags | getattr(os, "O_NONBLOCK", 0), 0o666)  # the umask applies
+        except OSError as exc:
+            raise CrossvalError(f"--store {self.path}: cannot open it ({exc.strerror or exc}); "
+                                "choose another file") from None
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):  # swapped in since the check
+                raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
+            os.set_blocking(fd, True)
+            try:
+                lock_nowait(fd, f"warning: --store {self.path}: cannot lock it ({{reason}}); do not run two "
+                                "reliability studies on it at once")
+            except Busy:
+                raise CrossvalError(f"--store {self.path}: another reliability run is using this store; wait for "
+                                    "it to finish (then rerun: only missing samples run) or give another "
+                                    "--store") from None
+            with open(fd, "rb", closefd=False) as raw:  # read what the lock now protects
+                raw.seek(0)
+                data = raw.read()
+            self.handle = open(fd, "a", encoding="utf-8")  # owns fd from here: close() releases the lock
+        except BaseException:
+            if self.handle is None:
+                os.close(fd)
+            raise
+        for line in data.split(b"\n"):
+            try:
+                record = json.loads(line)
+            except (ValueError, RecursionError):  # torn, not UTF-8, not JSON
+                continue
+            if isinstance(record, dict) and record.get("study") == study and isinstance(record.get("id"), str) \
+                    and isinstance(record.get("peak"), (int, float)) and isinstance(record.get("error"), str):
+                self.done[record["id"]] = record
+        if data and not data.endswith(b"\n"):  # keep a torn line from swallowing the next record
+            try:
+                self.handle.write("\n")
+                self.handle.flush()
+            except OSError as exc:
+                self.close()
+                raise CrossvalError(f"--store {self.path}: cannot write to it ({exc.strerror or exc}); "
+                                    "choose another file") from None
 
     def sample_id(self, row: np.ndarray) -> str:
         # little-endian doubles on every machine (the same bytes as before on the usual, little-endian, ones)
@@ -537,7 +574,8 @@ class _SampleStore:
 
     def close(self) -> None:
         if self.handle:
-            self.handle.close()
+            self.handle.close()  # releases the lock
+            self.handle = None
 
 
 class _Evaluator:
