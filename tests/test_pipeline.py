@@ -212,8 +212,8 @@ def test_a_decision_near_the_allowable_is_flagged():
 
 def test_a_long_drop_has_each_impact_found_for_its_zoom():
     """physical_drop flies and lands again (docs/physics.md): the reference's main body touches the cushion twice
-    (0-32 ms and 731-763 ms, the flight time 2 v / g after the first rebound, measured on fem); the paper's drop
-    once, so it gets no zoom."""
+    (0-32 ms and 731-763 ms, the flight time 2 v / g after the first rebound, measured on fem); the unilateral
+    baseline once, so it gets no zoom; a bilateral cushion is always attached, so it has no impacts to zoom."""
     from types import SimpleNamespace
 
     from crossval import engines
@@ -225,4 +225,4 @@ def test_a_long_drop_has_each_impact_found_for_its_zoom():
 
     (a0, b0), (a1, b1) = windows("physical_drop")
     assert a0 < 1e-4 and 0.030 < b0 < 0.034 and 0.72 < a1 < 0.74 and 0.030 < b1 - a1 < 0.034
-    assert len(windows("hao_chen_2015")) == 1
+    assert len(windows("unilateral_baseline")) == 1 and windows("hao_chen_2015") == []

@@ -54,7 +54,8 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
                    "common time base; the shaded band is the requirement's band around the reference peak (the same "
                    "number that decides the verdict).\n")
     impacts = impact_windows(runs)
-    if len(impacts) > 1:  # a long drop (bounce, flight, landing): each impact zoomed, the window shows none well
+    # a long drop (bounce, flight, landing): each impact zoomed, the whole window shows none of them well
+    if len(impacts) > 1 and sum(b - a for a, b in impacts) < 0.5 * scn.drop.duration:
         figure = figures / f"{scn.name}_impacts.png"
         _impacts_figure(runs, impacts, figure, capabilities, order)
         written.append(figure)
@@ -318,10 +319,13 @@ def _history_figure(runs, path: Path, capabilities: dict, order) -> bool:
 
 
 def impact_windows(runs) -> list[tuple[float, float]]:
-    """(start, end) [s] of each contact of the reference's main body with the cushion (compression ``main_disp``
-    > 0); none for a prescribed pulse (no cushion) or without a reference."""
+    """(start, end) [s] of each contact of the reference's main body with a unilateral cushion (compression
+    ``main_disp`` > 0); none for a bilateral one (always attached: its sign changes are oscillation, not
+    impacts), a prescribed pulse (no cushion) or without a reference."""
     ref = runs.reference
-    if ref is None or runs.scenario.excitation.prescribed or not ref.provides("main_disp"):
+    scn = runs.scenario
+    if (ref is None or scn.excitation.prescribed or scn.cushion.contact != "unilateral"
+            or not ref.provides("main_disp")):
         return []
     pressed = np.asarray(ref["main_disp"]) > 0
     edges = np.flatnonzero(np.diff(pressed.astype(np.int8)))
