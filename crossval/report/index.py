@@ -107,7 +107,8 @@ def _common_requirement(runset) -> float:
 def answer_markdown(runset) -> str:
     """The first screen: per engine, its verdicts at the requirement over every scenario, its worst error, its
     claims and cost, and the cheapest settings the envelope study found; then the engine x scenario matrix."""
-    names = [e for e in runset.engines if not getattr(runset.capabilities.get(e), "reference", False)]
+    names = [e for e in runset.engines if not getattr(runset.capabilities.get(e), "reference", False)
+             and any(e in runs.outcomes for runs in runset.runs.values())]  # an unavailable engine: "What was run"
     envelopes = runset.studies.get("envelope", {}) if runset.studies else {}
     out = [f"## The answer\n\nRequirement: {_requirement_phrase(runset)} (the user's: `[acceptance]` or "
            "`--require`), each engine against the reference of its kinematics, at its default settings. An engine "
