@@ -75,8 +75,23 @@ class BaselineFileError(CrossvalError):
 
 
 def baseline_dir() -> Path:
-    """``tests/baselines`` of the checkout (the baselines are test data, not installed)."""
-    return Path(os.environ.get("CROSSVAL_BASELINES", BASELINE_DIR))
+    """Where the stored baselines are: ``CROSSVAL_BASELINES`` if set, else ``tests/baselines`` of the checkout this
+    crossval runs from, else (an installed crossval: the baselines are test data, not installed) ``tests/baselines``
+    of the checkout in the working directory; :func:`require_baseline_dir` refuses when none exists."""
+    if os.environ.get("CROSSVAL_BASELINES"):
+        return Path(os.environ["CROSSVAL_BASELINES"])
+    here = Path.cwd() / "tests" / "baselines"
+    return here if not BASELINE_DIR.is_dir() and here.is_dir() else BASELINE_DIR
+
+
+def require_baseline_dir() -> Path:
+    """:func:`baseline_dir`, or a one-line CrossvalError where there is none (an installed crossval run outside
+    its checkout): never a check that finds nothing to compare, nor an update that writes into site-packages."""
+    folder = baseline_dir()
+    if not folder.is_dir():
+        raise CrossvalError(f"no stored baselines at {folder}: they are test data in the checkout's tests/baselines; "
+                            "run from the checkout, or set CROSSVAL_BASELINES to the folder")
+    return folder
 
 
 def _paths(folder: Path, engine: str, scenario: str) -> tuple[Path, Path]:

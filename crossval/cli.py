@@ -351,6 +351,7 @@ def cmd_baseline(args) -> int:
     wanted = args.engines.split(",") if args.engines else None
     for name in wanted or []:
         engines.get(name)
+    baseline.require_baseline_dir()  # before any run: where to compare with, or to write
     if args.action == "noise":
         document = baseline.measure_noise(names, wanted, log=log)
         for label, why in document["not_measured"].items():

@@ -310,3 +310,18 @@ def test_all_reports_a_broken_stored_file_as_that_pair_s_failure_and_goes_on(fol
     assert drift is not None and not drift.passed and drift.broken
     (line,) = drift.lines()
     assert line.startswith(f"BROKEN {SCENARIO} {ENGINE}: ") and UPDATE in line
+
+
+def test_an_installed_crossval_outside_its_checkout_finds_the_working_directory_s_or_says_where(
+        tmp_path, monkeypatch):
+    """``pip install .`` leaves the baselines out (test data): run from a checkout, its tests/baselines is used;
+    from anywhere else, ``baseline check`` and ``update`` are one line, exit 2, never a write into site-packages."""
+    monkeypatch.delenv("CROSSVAL_BASELINES", raising=False)
+    monkeypatch.setattr(baseline, "BASELINE_DIR", tmp_path / "site-packages" / "tests" / "baselines")
+    monkeypatch.chdir(tmp_path)
+    for action in ("check", "update"):
+        out = cli("baseline", action, SCENARIO, "--engines", ENGINE)
+        assert out.returncode == 2 and "no stored baselines at" in out.stderr and out.stderr.count("\n") == 1
+    assert not (tmp_path / "site-packages").exists()
+    (tmp_path / "tests" / "baselines").mkdir(parents=True)
+    assert baseline.baseline_dir() == tmp_path / "tests" / "baselines"
