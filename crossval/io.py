@@ -232,8 +232,8 @@ def lock_nowait(fd: int, warning: str, shared: bool = False) -> bool:
 
     Raises :class:`Busy` when another process holds a conflicting lock. Where locks are unavailable (no ``fcntl``
     on Windows; ENOLCK or EOPNOTSUPP on some network file systems) ``warning`` is logged (one line on stderr,
-    ``{reason}`` replaced by why) and False returned: the caller runs unlocked. The approach of the sweep store
-    (``studies/sweeps.py``, ``_Store._lock``).
+    ``{reason}`` replaced by why) and False returned: the caller runs unlocked. Used by the sweep and
+    reliability stores and the reports folder.
     """
     from .runtime import log
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError
-from ..io import OutputFailure, atomic_write_text, check_writable
+from ..io import Busy, OutputFailure, atomic_write_text, check_writable, lock_nowait
 from ..result import jsonable
 from ..runtime import log, one_blas_thread_for_children
 from ..scenario import Scenario
@@ -385,18 +385,11 @@ class _Store:
 
     def _lock(self) -> None:
         try:
-            import fcntl
-        except ImportError:  # no advisory locks here
-            log(f"warning: --store {self.path}: cannot lock it on this system; do not run two sweeps on it at once")
-            return
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+            lock_nowait(self.fd, f"warning: --store {self.path}: cannot lock it ({{reason}}); do not run two sweeps "
+                                 "on it at once")
+        except Busy:
             raise CrossvalError(f"--store {self.path}: another sweep is running on this store; wait for it to "
                                 "finish (then rerun: only missing cases run) or give another --store") from None
-        except OSError as exc:
-            log(f"warning: --store {self.path}: cannot lock it ({exc.strerror or exc}); do not run two sweeps "
-                "on it at once")
 
     def _write(self, data: bytes) -> None:
         size = os.fstat(self.fd).st_size
