@@ -392,16 +392,23 @@ def _drift_figure(drift, failing, path: Path) -> None:
     save_figure(fig, path)
 
 
-def _srs_difference(runs, engine: str, channel: str) -> float:
-    """Largest relative difference of an engine's SRS from its reference's, over the accurate frequencies."""
+def _srs_ratio(runs, engine: str, channel: str):
+    """(reference, frequencies, SRS / reference SRS - 1) over the frequencies both resolve, against the reference
+    of the engine's kinematics; None for a reference itself or when that reference has no spectrum."""
     from .. import engines as registry
 
     reference = registry.REFERENCES[registry.get(engine).CAPABILITIES.kinematics]
     mine, theirs = runs.spectra[engine][channel], runs.spectra.get(reference, {}).get(channel)
     if theirs is None or engine == reference:
-        return float("nan")
+        return None
     ok = mine.accurate & theirs.accurate
-    return float(np.max(np.abs(mine.maximax[ok] / theirs.maximax[ok] - 1))) if ok.any() else float("nan")
+    return reference, mine.frequencies[ok], mine.maximax[ok] / theirs.maximax[ok] - 1
+
+
+def _srs_difference(runs, engine: str, channel: str) -> float:
+    """Largest relative difference of an engine's SRS from its reference's, over the accurate frequencies."""
+    ratio = _srs_ratio(runs, engine, channel)
+    return float(np.max(np.abs(ratio[2]))) if ratio is not None and ratio[2].size else float("nan")
 
 
 def _shock(runs, figure_name: str) -> str:
@@ -434,8 +441,6 @@ def _shock(runs, figure_name: str) -> str:
 def _srs_figure(runs, path: Path, capabilities: dict, order) -> None:
     """Top: each engine's SRS in g; bottom: its ratio to the SRS of the reference of its kinematics, minus 1, over
     the frequencies both resolve (the engines keyed by the same colour and line)."""
-    from .. import engines as registry
-
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(12, 6.4), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     for column, channel, title in ((0, "main_acc", "main body"), (1, "tip_abs_acc", "tip (absolute)")):
@@ -445,12 +450,11 @@ def _srs_figure(runs, path: Path, capabilities: dict, order) -> None:
             spectrum = spectra[channel]
             ax.loglog(spectrum.frequencies, spectrum.maximax / 9.80665, linestyle=style, color=color, lw=1.1,
                       label=engine)
-            reference = registry.REFERENCES[registry.get(engine).CAPABILITIES.kinematics]
-            theirs = runs.spectra.get(reference, {}).get(channel)
-            if theirs is not None and engine != reference:
-                ok = spectrum.accurate & theirs.accurate
-                ax_diff.semilogx(spectrum.frequencies[ok], 100 * (spectrum.maximax[ok] / theirs.maximax[ok] - 1),
-                                 linestyle=style, color=color, lw=1.0, label=f"{engine} / {reference} − 1")
+            ratio = _srs_ratio(runs, engine, channel)
+            if ratio is not None:
+                reference, frequencies, difference = ratio
+                ax_diff.semilogx(frequencies, 100 * difference, linestyle=style, color=color, lw=1.0,
+                                 label=f"{engine} / {reference} − 1")
         ax.set_ylabel("maximax acceleration [g]")
         ax.set_title(f"SRS (Q = 10), {title}")
         ax_diff.axhline(0.0, color="k", lw=0.6)
