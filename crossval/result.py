@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping
 
@@ -139,6 +139,23 @@ class TimeHistory:
             "not_provided": [name for name in CHANNELS if name not in self.channels],
             "notes": list(self.notes),
         }
+
+
+@dataclass(frozen=True)
+class ValidityWarning:
+    """One validity warning: machine-readable code, a sentence, the figure and the limit it crossed."""
+
+    code: str
+    engine: str
+    message: str
+    figure: float
+    limit: float
+
+    def to_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+    def line(self) -> str:
+        return f"warning [{self.code}] {self.engine}: {self.message}"
 
 
 def _frozen_array(values) -> np.ndarray:

@@ -13,32 +13,13 @@ Every output carries them (``run --json``, ``compare --json``, stderr, the repor
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
-
 from .reference import modes as modal
+from .result import ValidityWarning
 
 #: tip deflection / length above which the linear theory's geometric error reaches ~0.1 % of the peaks: it grows
 #: like (w/L)^2 / 3 (measured: at w/L = 12-13 % the large-rotation engines sit 0.4-0.6 % below fem), so 5 %
 #: is ~0.08 %, the accuracy class the simulators are held to
 DEFLECTION_RATIO_LIMIT = 0.05
-
-
-@dataclass(frozen=True)
-class ValidityWarning:
-    """One validity warning: machine-readable code, a sentence, the figure and the limit it crossed."""
-
-    code: str
-    engine: str
-    message: str
-    figure: float
-    limit: float
-
-    def to_dict(self) -> dict:
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
-
-    def line(self) -> str:
-        return f"warning [{self.code}] {self.engine}: {self.message}"
 
 
 def envelope_quantities(scenario) -> dict[str, float]:
@@ -95,58 +76,3 @@ def result_warnings(engine, scenario, result, large_rotation_reference=None) -> 
 
 def warnings_json(warnings) -> list[dict]:
     return [w.to_dict() for w in warnings]
-
-
-#: below this length-to-radius ratio the component is not a slender beam: the shear deflection Euler-Bernoulli
-#: neglects is 3 E r^2 / (4 kappa G L^2) of the bending one, 2.2 % at L/r = 10 (steel, kappa = 0.9), and every
-#: engine here (Euler-Bernoulli, hinge chains, Kirchhoff cables) leaves it out
-MIN_SLENDERNESS = 10.0
-#: the dimension that sets a section's outer-fibre distance (named in the slenderness refusal)
-_SECTION_SIZE = {"circle": "radius", "tube": "outer_radius", "rectangle": "height"}
-#: a quasi-static tip deflection estimate above this fraction of L cannot be represented by any beam model here
-MAX_DEFLECTION_RATIO = 1.0
-
-
-def check_representable(scenario) -> None:
-    """Refuse (ScenarioError, one line naming the key) a scenario no engine can represent: not a slender beam,
-    derived quantities that overflow, a drop that would fold the beam."""
-    import numpy as np
-
-    from .errors import ScenarioError
-
-    beam = scenario.beam
-    slenderness = beam.length / beam.fibre_distance
-    if slenderness < MIN_SLENDERNESS:
-        raise ScenarioError(f"beam.{_SECTION_SIZE[beam.section]}: L/r = {slenderness:.3g} is below {MIN_SLENDERNESS:g}: not a slender beam "
-                            "(shear, which every engine here neglects, would be > 2 % of the deflection); use a "
-                            "smaller radius or a longer beam")
-    try:
-        f1 = float(modal.analytic_frequencies(beam, 1)[0])
-        main = modal.main_body_frequencies(scenario)
-    except (ArithmeticError, ValueError, IndexError, RuntimeError) as exc:
-        raise ScenarioError(f"scenario: its frequencies cannot be computed ({exc}); check beam.* and cushion.*") \
-            from None
-    amplitude = main["amplitude_m"]
-    if scenario.excitation.prescribed:
-        acceleration, cause = scenario.excitation.peak, "excitation.peak"
-    else:
-        force = scenario.cushion.k0 * amplitude + scenario.cushion.e * amplitude**3
-        acceleration, cause = force / scenario.main_body.mass, "drop.height"
-    # quasi-static tip deflection under the peak deceleration: tip mass (L^3 / 3EI) plus the beam's own weight
-    # (L^4 / 8EI per unit length)
-    stiffness = beam.bending_stiffness
-    if not (np.isfinite(stiffness) and stiffness > 0):
-        raise ScenarioError(f"beam.youngs_modulus: the bending stiffness E I = {stiffness!r} underflows or "
-                            "overflows; check beam.youngs_modulus and beam.radius")
-    deflection = acceleration * (beam.tip_mass * beam.length**3 / 3 + beam.mass_per_length * beam.length**4 / 8) \
-        / stiffness
-    derived = {"first beam frequency": f1, "main-body frequency": main["exact_hz"], "cushion compression": amplitude,
-               "peak deceleration": acceleration, "tip deflection estimate": deflection}
-    for what, value in derived.items():
-        if not np.isfinite(value) or (what.endswith("frequency") and value <= 0):
-            raise ScenarioError(f"scenario: the {what} is {value!r} (overflow or degenerate input); check "
-                                "drop.height, cushion.*, beam.* and main_body.mass")
-    if deflection > MAX_DEFLECTION_RATIO * beam.length:
-        raise ScenarioError(f"{cause}: the quasi-static tip deflection estimate {deflection:.3g} m is "
-                            f"{deflection / beam.length:.3g} times the beam length {beam.length:g} m: no beam model "
-                            f"represents that; lower {cause} or stiffen the beam")

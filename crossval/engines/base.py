@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError
 from ..metrics import Tolerance
+from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory
 from ..scenario import Scenario
 
@@ -238,8 +239,6 @@ class Engine:
     def resolve_settings(self, scenario: Scenario, overrides: Mapping[str, Any] | None = None) -> dict:
         """Defaults, then the scenario's ``[engines.NAME]`` table, then ``overrides``; validated (the scenario
         first: what no engine can represent is refused before any setting is looked at)."""
-        from ..validity import check_representable
-
         check_representable(scenario)
         settings = dict(self.DEFAULTS)
         for source in (scenario.engine_settings(self.name), overrides or {}):
@@ -305,7 +304,7 @@ class Engine:
         return None
 
     def validity_warnings(self, scenario: Scenario, settings: dict, result: TimeHistory) -> list:
-        """Engine-specific validity warnings of a result (``crossval.validity.ValidityWarning``); none by default."""
+        """Engine-specific validity warnings of a result (``crossval.result.ValidityWarning``); none by default."""
         return []
 
     # ------------------------------------------------------------------------- reference solvers only

@@ -34,6 +34,7 @@ from ..metrics import Tolerance
 import numpy as np
 
 from ..reference import modes as modal
+from ..result import ValidityWarning
 from .base import Capabilities, Engine, RunPlan, Setting
 from .fem import STEPS_PER_PULSE, check_mesh, history
 
@@ -270,8 +271,6 @@ class IfdmEngine(Engine):
         """``numerical-damping``: the time-step error of each compared peak, estimated from a rerun at dt / 2 (the
         scheme is first order in dt, so the error of the dt run is ~2x the difference, Richardson), above the
         engine's tolerance on that channel."""
-        from ..validity import ValidityWarning
-
         half = self.run(scenario, {"n_segments": settings["n_segments"], "dt": settings["dt_used"] / 2,
                                    "main_body_method": settings["main_body_method"]})
         out = []

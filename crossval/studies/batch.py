@@ -231,7 +231,7 @@ def member_refusals(scenarios: Sequence[Scenario], settings: Mapping[str, Any] |
     reaches the batched members only through the representatives and the screened ones until it is mirrored here.
     """
     from ..engines.base import LIMITS, MIN_SAMPLES
-    from ..validity import MAX_DEFLECTION_RATIO
+    from ..reference.limits import MAX_DEFLECTION_RATIO
 
     scenarios = list(scenarios)
     engine = engines.get("fem")
