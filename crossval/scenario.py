@@ -366,7 +366,7 @@ _BOUNDS = {
     "beam.tip_mass": (0.0, 1e8, "a tip mass up to 100 000 t, like the main body"),
     # a drop of less than 1 um is no impact to speak of: the velocity sqrt(2 g H) is 4 mm/s, below the noise of
     # any drop tester (there is no upper bound here: a drop that folds the beam is refused at run time, with the
-    # deflection it would cause, validity.check_representable)
+    # deflection it would cause, reference.limits.check_representable)
     "drop.height": (1e-6, math.inf, "a drop height of at least 1 um (below it there is no impact to speak of)"),
     # the stiffest bulk material (diamond) is ~1.05e12 Pa; 1e15 is 1000 times that, room for the scale study's x100
     "beam.youngs_modulus": (0.0, 1e15, "a Young's modulus up to 1e15 Pa (1000 x diamond, the stiffest material)"),
@@ -497,7 +497,7 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
     if not isinstance(uncertain, Mapping):
         raise ScenarioError('uncertain: expected a table of KEY = { dist = "...", ... }')
     if uncertain:
-        from .studies.reliability import parse_uncertain
+        from .uncertain import parse_uncertain
 
         parse_uncertain(uncertain)  # one-line ScenarioError naming the key
     scenario_name = _coerce("name", data.get("name", name), "str")

@@ -8,6 +8,7 @@ from scipy import stats
 
 from crossval.errors import ScenarioError
 from crossval.studies import reliability as rel
+from crossval.uncertain import parse_uncertain
 from crossval.studies.design import critical_value
 
 #: a cheap fem setting for the statistics (the critical height is computed at the same one)
@@ -22,7 +23,7 @@ def critical_height(baseline):
 
 
 def _height(loc, scale):
-    return rel.parse_uncertain({"drop.height": {"dist": "norm", "loc": loc, "scale": scale}})
+    return parse_uncertain({"drop.height": {"dist": "norm", "loc": loc, "scale": scale}})
 
 
 # ---------------------------------------------------------------------------------------------- the table
@@ -36,12 +37,12 @@ def test_parse_distributions_and_correlation_forms():
         "beam.tip_mass": {"dist": "weibull_min", "c": 5.0, "scale": 0.02},
         "correlation": {"pairs": [["drop.height", "cushion.e", 0.3]]},
     }
-    spec = rel.parse_uncertain(table)
+    spec = parse_uncertain(table)
     assert spec.keys == ["drop.height", "cushion.e", "cushion.k0", "main_body.mass", "beam.tip_mass"]
     assert spec.correlation[0][1] == spec.correlation[1][0] == 0.3
-    matrix = rel.parse_uncertain({**table, "correlation": {"keys": ["cushion.e", "drop.height"],
+    matrix = parse_uncertain({**table, "correlation": {"keys": ["cushion.e", "drop.height"],
                                                            "matrix": [[1, 0.3], [0.3, 1]]}})
-    nested = rel.parse_uncertain({**table, "correlation": {"drop.height": {"cushion.e": 0.3}}})
+    nested = parse_uncertain({**table, "correlation": {"drop.height": {"cushion.e": 0.3}}})
     assert matrix.correlation == spec.correlation == nested.correlation
     x = spec.sample(2000, seed=4)
     assert np.all(x[:, 3] >= 9.0) and np.all(x[:, 3] <= 11.0)  # truncnorm's +-2 sd
@@ -78,20 +79,20 @@ BAD_TABLES = [
 @pytest.mark.parametrize("table, key, text", BAD_TABLES, ids=[t[2][:24] for t in BAD_TABLES])
 def test_bad_tables_are_one_line_scenario_errors(table, key, text):
     with pytest.raises(ScenarioError) as info:
-        rel.parse_uncertain(table)
+        parse_uncertain(table)
     message = str(info.value)
     assert "\n" not in message and key in message and text in message, message
 
 
 def test_truncated_to_the_domain_and_reported():
-    spec = rel.parse_uncertain({"drop.height": {"dist": "norm", "loc": 0.5, "scale": 0.1}})  # 2.9e-7 below 0
+    spec = parse_uncertain({"drop.height": {"dist": "norm", "loc": 0.5, "scale": 0.1}})  # 2.9e-7 below 0
     assert spec.inputs[0].truncated_mass == pytest.approx(stats.norm.cdf(-5), rel=1e-6)
     x = spec.transform(np.array([[-40.0], [-6.0], [0.0], [40.0]]))[:, 0]  # far tails of the normal scores
     assert np.all(x > 0) and x[2] == pytest.approx(0.5, rel=1e-6) and np.all(np.isfinite(x))
 
 
 def test_sampling_is_deterministic_for_a_seed_and_prefix_stable():
-    spec = rel.parse_uncertain({"drop.height": {"dist": "lognorm", "s": 0.1, "scale": 1.0},
+    spec = parse_uncertain({"drop.height": {"dist": "lognorm", "s": 0.1, "scale": 1.0},
                                 "cushion.e": {"dist": "norm", "loc": 1e8, "scale": 1e7},
                                 "correlation": {"pairs": [["drop.height", "cushion.e", -0.6]]}})
     a, b = spec.sample(1000, seed=7), spec.sample(1000, seed=7)
@@ -141,7 +142,7 @@ def test_importance_sampling_agrees_with_monte_carlo_at_one_percent(baseline, cr
 def test_form_design_point_and_importance_sampling_in_two_dimensions(baseline):
     """Height and cushion nonlinearity, correlated: the FORM search (SLSQP on the batched fem) lands on the limit
     state and importance sampling agrees with plain Monte Carlo (difference within 3 combined standard errors)."""
-    spec = rel.parse_uncertain({"drop.height": {"dist": "norm", "loc": 1.0, "scale": 0.12},
+    spec = parse_uncertain({"drop.height": {"dist": "norm", "loc": 1.0, "scale": 0.12},
                                 "cushion.e": {"dist": "lognorm", "s": 0.25, "scale": 7.2e7},
                                 "correlation": {"pairs": [["drop.height", "cushion.e", 0.3]]}})
     importance = rel.reliability(baseline, spec, 1000, seed=0, settings=SETTINGS, method="importance")
@@ -157,7 +158,7 @@ def test_form_design_point_and_importance_sampling_in_two_dimensions(baseline):
 # ---------------------------------------------------------------------------------------------- store, paths
 
 def test_store_resumes_and_batched_equals_single_drops(baseline, tmp_path):
-    spec = rel.parse_uncertain({"drop.height": {"dist": "lognorm", "s": 0.3, "scale": 1.0},
+    spec = parse_uncertain({"drop.height": {"dist": "lognorm", "s": 0.3, "scale": 1.0},
                                 "cushion.e": {"dist": "uniform", "loc": 5e7, "scale": 1e8}})
     store = tmp_path / "samples.jsonl"
     first = rel.reliability(baseline, spec, 120, seed=5, settings=SETTINGS, store=store, method="monte-carlo")
