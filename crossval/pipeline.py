@@ -28,7 +28,8 @@ from .errors import CrossvalError
 from .metrics import peak_relative_error
 from .reference import modes as modal
 from .result import CHANNELS, COMPARED
-from .runtime import log, parallel_map
+from .exec.pool import parallel_map
+from .runtime import log
 from .scenario import Scenario
 from .uncertainty import reference_uncertainty
 

@@ -1,4 +1,4 @@
-"""Process-wide runtime settings and the progress logger: BLAS threads, messages on stderr."""
+"""Process-wide runtime settings and the logger: BLAS threads, messages on stderr."""
 
 from __future__ import annotations
 
@@ -37,29 +37,3 @@ def one_blas_thread_for_children():
 def log(message: str) -> None:
     """A progress or warning line on stderr (the one logger of crossval; stdout carries results only)."""
     print(message, file=sys.stderr, flush=True)
-
-
-def parallel_map(function, items, workers: int) -> list:
-    """``[function(item) for item in items]`` on ``workers`` processes (in order; 1: in this process).
-
-    The sweeps' process pool (``crossval.studies.sweeps.local_map``): one BLAS thread per worker, workers that
-    exit when this process dies, SIGTERM handled like Ctrl-C. A failed item raises RuntimeError with its reason.
-    """
-    items = list(items)
-    if workers <= 1 or len(items) <= 1:
-        return [function(item) for item in items]
-    from .studies.sweeps import local_map  # the pool lives with the sweeps, which need it most
-
-    out: list = [None] * len(items)
-    failures: dict[int, str] = {}
-
-    def done(index, value, failure):
-        if failure:
-            failures[index] = failure
-        out[index] = value
-
-    local_map(function, items, min(workers, len(items)), done)
-    if failures:
-        index = min(failures)
-        raise RuntimeError(f"worker failed on item {index}: {failures[index]}")
-    return out

@@ -21,6 +21,7 @@ import pytest
 from scipy import stats
 
 from crossval import io
+from crossval.exec import cluster
 from crossval.studies import reliability as rel, sweeps
 
 from conftest import cli
@@ -289,7 +290,7 @@ def test_an_address_that_is_no_dask_scheduler_is_exit_2_within_seconds(mode):
     line = _one_line(proc.stderr)
     assert f"--scheduler {address}: no dask scheduler reached" in line
     assert "EiB" not in line and "MemoryError" not in line and "allocate" not in line
-    bound = sweeps.DASK_CONNECT_TIMEOUT_S + sweeps.DASK_HANDSHAKE_MARGIN_S
+    bound = cluster.DASK_CONNECT_TIMEOUT_S + cluster.DASK_HANDSHAKE_MARGIN_S
     assert elapsed < bound + 10, elapsed  # the handshake's bound plus the interpreter's and dask's start
 
 

@@ -19,7 +19,9 @@ from pathlib import Path
 
 import pytest
 
+import crossval.exec
 from crossval import cli, io
+from crossval.exec import cluster, pool
 from crossval.errors import CrossvalError
 from crossval.studies import SweepCase, parse_grid, run_sweep, sweeps
 
@@ -315,7 +317,7 @@ def test_a_killed_sweep_leaves_no_process(tmp_path):
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_all_leaves_no_process(tmp_path, how):
     """``all --workers 2`` spreads scenarios over processes: they go with it (needs crossval/pipeline.py's pool to
-    be :func:`crossval.studies.sweeps.local_map`)."""
+    be :func:`crossval.exec.pool.local_map`)."""
     # two short scenarios: an interrupt lets each worker's running drop finish (sweeps keep them), and fem-nl's
     # longest shipped drop (physical_drop) takes over a minute on a loaded machine, past the wait below
     proc = _start(["all", "--quick", "--workers", "2", "--engines", "fem", "--scenario", "hao_chen_2015",
@@ -365,9 +367,9 @@ def test_a_worker_dying_under_one_case_fails_that_case_only():
     """A segfault or an out-of-memory kill takes its worker down: that case fails, the others still run."""
     items = [signal.SIGCHLD, signal.SIGCHLD, signal.SIGKILL, signal.SIGCHLD, signal.SIGCHLD, signal.SIGCHLD]
     got = {}
-    sweeps.local_map(signal.raise_signal, items, 2, lambda i, value, failure: got.setdefault(i, failure))
+    pool.local_map(signal.raise_signal, items, 2, lambda i, value, failure: got.setdefault(i, failure))
     assert sorted(got) == list(range(len(items)))
-    assert got[2] == sweeps.CRASH_FAILURE and all(got[i] == "" for i in got if i != 2)
+    assert got[2] == pool.CRASH_FAILURE and all(got[i] == "" for i in got if i != 2)
 
 
 # ----------------------------------------------------------------------------------------------- stores
@@ -449,7 +451,7 @@ def test_a_torn_last_line_is_repaired_and_counted(tmp_path, capsys):
 def test_a_locked_store_is_refused_at_once(tmp_path, capsys, monkeypatch):
     store = tmp_path / "s.jsonl"
     store.write_text("")
-    monkeypatch.setattr(sweeps, "local_map", lambda *a, **k: pytest.fail("ran although the store is locked"))
+    monkeypatch.setattr(crossval.exec, "local_map", lambda *a, **k: pytest.fail("ran although the store is locked"))
     with store.open("a") as holder:
         fcntl.flock(holder, fcntl.LOCK_EX | fcntl.LOCK_NB)
         start = time.monotonic()
@@ -504,7 +506,7 @@ def test_two_sweeps_on_one_store_the_second_is_refused(tmp_path):
     ["--grid", "="],
 ])
 def test_bad_sweep_input_is_exit_2_before_any_worker_starts(capsys, monkeypatch, extra):
-    monkeypatch.setattr(sweeps, "local_map", lambda *a, **k: pytest.fail("workers started"))
+    monkeypatch.setattr(crossval.exec, "local_map", lambda *a, **k: pytest.fail("workers started"))
     code, out, err = _main(["sweep", "hao_chen_2015", "--no-progress", *extra], capsys)
     assert code == 2, err
     _one_line_error(err)
@@ -516,7 +518,7 @@ def test_an_unreachable_dask_scheduler_is_exit_2_at_once():
         start = time.monotonic()
         proc = _cli(*SWEEP[:4], "--executor", "dask", "--scheduler", address, timeout=60)
         elapsed = time.monotonic() - start
-        assert proc.returncode == 2 and elapsed < sweeps.DASK_CONNECT_TIMEOUT_S, (elapsed, proc.stderr)
+        assert proc.returncode == 2 and elapsed < cluster.DASK_CONNECT_TIMEOUT_S, (elapsed, proc.stderr)
         line = _one_line_error(proc.stderr)
         assert f"--scheduler {address}" in line and expected in line, line
 

@@ -21,7 +21,7 @@ from typing import Any, Sequence
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError
 from ..runtime import log as log_stderr
-from ..runtime import parallel_map
+from ..exec.pool import parallel_map
 from ..scenario import Scenario
 from .common import BISECTION_XTOL, CHEAP_DROP_S, REFERENCE_ENGINE, THRESHOLDS, Reference, reference_solution
 from .convergence import (ConvergenceStudy, LadderPoint, ObservedOrder, convergence_study, generic_ladder,

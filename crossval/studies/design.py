@@ -16,7 +16,8 @@ from ..result import COMPARED, jsonable, settings_text
 from ..scenario import Scenario
 from .common import BISECTION_XTOL, REFERENCE_ENGINE, THRESHOLDS, engine_version, peak_errors, reference_solution
 from .convergence import ConvergenceStudy
-from .sweeps import SweepCase, local_map, overrides_from_file, run_sweep
+from ..exec.pool import local_map
+from .sweeps import SweepCase, overrides_from_file, run_sweep
 
 
 @dataclass

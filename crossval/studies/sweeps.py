@@ -2,20 +2,12 @@
 
 from __future__ import annotations
 
-import concurrent.futures
-import contextlib
-import errno
 import hashlib
 import itertools
 import json
 import math
-import multiprocessing
 import os
-import select
-import signal
-import stat
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +17,13 @@ import numpy as np
 
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError
-from ..io import Busy, OutputFailure, atomic_write_text, check_writable, lock_nowait
+from ..exec import Executor, check as check_executor
+from ..exec.cluster import dask_worker_config
+from ..exec.plan import task_size
+from ..exec.pool import one_line, sigterm_as_interrupt
+from ..exec.progress import Progress
+from ..exec.store import JsonlStore
+from ..io import OutputFailure, atomic_write_text, check_writable
 from ..result import jsonable
 from ..runtime import log, one_blas_thread_for_children
 from ..scenario import Scenario
@@ -240,24 +238,11 @@ class SweepResult:
 _RECORD_FIELDS = {"case_id": str, "case": dict, "peaks": dict, "error": str, "versions": dict, "settings_used": dict}
 #: a sweep refuses a grid of more cases than this (a typo'd COUNT must not allocate gigabytes or run for weeks)
 MAX_CASES = 100_000
-#: a local pool of more processes per core than this is refused: they would only fight over the cores
-MAX_WORKERS_PER_CORE = 8
-#: seconds to reach a dask scheduler before ``--scheduler`` is reported unreachable
-DASK_CONNECT_TIMEOUT_S = 10
-#: the whole handshake with a scheduler (connect, dask's hello, the client's start) is given up after
-#: DASK_CONNECT_TIMEOUT_S plus this margin, whatever the other end does (accepts and never answers, speaks HTTP)
-DASK_HANDSHAKE_MARGIN_S = 2
 #: an upper estimate of one sweep record's bytes in a store (measured ~780 on the paper's drop), for ``ulimit -f``
 STORE_RECORD_BYTES = 1024
 #: ``sweep`` checks every case's scenario before starting; the engine settings (stability, step and memory
 #: limits: ~20 ms a case for fem) are checked on every case up to this many, else on the grid's corners
 FULL_SETTINGS_CHECK = 64
-#: the failure of a case whose worker process died under it while it ran alone (after a first crash among others)
-CRASH_FAILURE = "the worker process died while running this case (a crash, out of memory or killed); it ran alone"
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
 
 
 def _is_number(value) -> bool:
@@ -334,525 +319,14 @@ def load_store(path) -> dict[str, dict]:
     return _parse_store(data)[0]
 
 
-class _Store:
-    """Append-only JSON-lines file, locked against a second sweep; one ``write`` per record as it arrives (an
-    interruption loses none; a failed write is cut back, so no torn record stays behind).
 
-    The lock is an ``flock`` on the store itself, taken without waiting: a second sweep on the same store is
-    refused at once rather than queued, since it would either repeat the first one's work or, after waiting,
-    find everything done; the message tells the user which. No lock file is left behind. Where ``flock`` is
-    unavailable (Windows, some network file systems) the sweep runs unlocked, with a warning.
-    """
 
-    def __init__(self, path):
-        self.path = Path(path) if path else None
-        self.fd = None
-        self.records: dict[str, dict] = {}
-        self.by_key: dict[str, dict] = {}
-        self.unusable: list[str | None] = []
-        self.ids: set[str] = set()
-        if not self.path:
-            return
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
-            if self.path.exists() and not self.path.is_file():  # a FIFO's open or read would block forever
-                raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
-            self.fd = os.open(self.path, flags | getattr(os, "O_NONBLOCK", 0), 0o666)  # the umask applies
-            if not stat.S_ISREG(os.fstat(self.fd).st_mode):  # swapped in since the check
-                os.close(self.fd)
-                self.fd = None
-                raise CrossvalError(f"--store {self.path}: not a regular file; give a new or a store file")
-            os.set_blocking(self.fd, True)
-        except OSError as exc:
-            raise CrossvalError(f"--store {self.path}: cannot open it ({exc.strerror or exc}); "
-                                "choose another file") from None
-        try:
-            self._lock()
-            with open(self.fd, "rb", closefd=False) as handle:  # read what the lock now protects
-                handle.seek(0)
-                data = handle.read()
-            self.records, self.unusable, store_like, self.by_key = _parse_store(data)
-            if not store_like:
-                raise CrossvalError(f"--store {self.path}: this file is not a sweep store (no line of it is a "
-                                    "record); give a new or a store file")
-            self.ids = set(self.records)
-            if data and not data.endswith(b"\n"):  # keep a torn line from swallowing the next record
-                self._write(b"\n")
-        except BaseException:
-            self.close()
-            raise
 
-    def _lock(self) -> None:
-        try:
-            lock_nowait(self.fd, f"warning: --store {self.path}: cannot lock it ({{reason}}); do not run two sweeps "
-                                 "on it at once")
-        except Busy:
-            raise CrossvalError(f"--store {self.path}: another sweep is running on this store; wait for it to "
-                                "finish (then rerun: only missing cases run) or give another --store") from None
 
-    def _write(self, data: bytes) -> None:
-        size = os.fstat(self.fd).st_size
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(self.fd, view):]
-        except OSError as exc:
-            try:
-                os.ftruncate(self.fd, size)  # no partial record left behind
-            except OSError:
-                pass
-            hint = "free some space, then " if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG) else ""
-            raise OutputFailure(f"--store {self.path}: cannot add a record ({exc.strerror or exc}); the "
-                                f"{len(self.ids)} case(s) stored are kept: {hint}rerun the same command to resume "
-                                "the rest") from None
 
-    def append(self, record: dict) -> None:
-        if self.fd is not None:
-            self._write((json.dumps(record, sort_keys=True, allow_nan=True) + "\n").encode("utf-8"))
-            self.ids.add(record["case_id"])
 
-    def close(self) -> None:
-        if self.fd is not None:
-            os.close(self.fd)  # releases the lock
-            self.fd = None
 
 
-class _Progress:
-    """tqdm on stderr if installed, else a plain counter line every ~5 %."""
-
-    def __init__(self, total: int, initial: int, enabled: bool, label: str = "sweep"):
-        self.total, self.count, self.enabled, self.label = total, initial, enabled, label
-        self.bar = None
-        self.last_printed = -1
-        if enabled:
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, initial=initial, desc=label, unit="case", file=sys.stderr,
-                                dynamic_ncols=True)
-            except ImportError:
-                self._print()
-
-    def update(self) -> None:
-        self.count += 1
-        if self.bar is not None:
-            self.bar.update(1)
-        elif self.enabled:
-            self._print()
-
-    def _print(self) -> None:
-        step = max(1, self.total // 20)
-        if self.count == self.total or self.count // step != self.last_printed // step:
-            print(f"{self.label}: {self.count}/{self.total} cases", file=sys.stderr, flush=True)
-            self.last_printed = self.count
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _mp_context():
-    # a fresh interpreter per worker, preloaded once: no fork of a parent holding threads (tqdm, BLAS, dask)
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["crossval.studies", "crossval.studies.batch", "crossval.engines.fem"])
-        return context
-    return multiprocessing.get_context("spawn")
-
-
-def prestart_workers() -> None:
-    """Start the fork server now, in the background: it imports crossval (~0.7 s) once for every worker it will
-    fork, so a pool made a little later (after sampling, checks) need not wait for it. No-op without forkserver."""
-    context = _mp_context()
-    if context.get_start_method() != "forkserver":
-        return
-    from multiprocessing import forkserver
-
-    with one_blas_thread_for_children():  # the server's numpy, and so every worker's, gets one BLAS thread
-        forkserver.ensure_running()
-
-
-@contextlib.contextmanager
-def sigterm_as_interrupt():
-    """Inside the block, SIGTERM raises KeyboardInterrupt in the main thread: a ``kill`` is handled like Ctrl-C
-    (running cases finish into the store, the pool and its workers exit). No-op off the main thread, or when
-    SIGTERM already has a handler (e.g. one installed by the command line)."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
-        yield
-        return
-    previous = signal.getsignal(signal.SIGTERM)
-    if previous is not signal.SIG_DFL:
-        yield
-        return
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt("SIGTERM")
-
-    signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-#: per worker process: one byte per case of the pool's batch, 1 = started, 2 = finished (read by the parent
-#: after a worker died, to know which case was running)
-_CASE_STATE = None
-
-
-def _worker_init(parent_pid: int, state) -> None:
-    """Worker initializer: SIGINT and SIGHUP ignored (Ctrl-C and a closed terminal reach the whole process group,
-    the parent decides what stops); exit when the parent is gone; the shared case states."""
-    global _CASE_STATE
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "SIGHUP"):
-        signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    _CASE_STATE = state
-    _exit_with(parent_pid)
-
-
-def _exit_with(parent_pid: int) -> None:
-    """Make this worker exit when the process running the pool dies, even by SIGKILL.
-
-    Two mechanisms: a daemon thread waiting on the parent (a pidfd on Linux >= 5.3, else a 0.5 s poll), which
-    needs the GIL; and, on Linux, PR_SET_PDEATHSIG = SIGKILL, which does not. The latter fires when the worker's
-    own parent dies, which under forkserver is the fork server: the server exits once nobody holds its "alive"
-    pipe, and every forked worker inherits one, so the worker closes its copy here (it starts no processes).
-    With the workers gone, the fork server and the resource tracker see end-of-file and exit too.
-    """
-    if sys.platform.startswith("linux"):
-        try:
-            from multiprocessing import forkserver
-
-            server = forkserver._forkserver
-            if os.getppid() != parent_pid and server._forkserver_alive_fd is not None:
-                os.close(server._forkserver_alive_fd)
-                server._forkserver_alive_fd = None
-        except Exception:  # an interpreter without these internals keeps the watchdog below
-            pass
-        try:
-            import ctypes
-
-            ctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-        except Exception:
-            pass
-    if os.name != "posix":  # os.kill(pid, 0) would terminate the parent on Windows
-        return
-    try:
-        handle = os.pidfd_open(parent_pid)
-    except ProcessLookupError:  # already gone
-        os._exit(1)
-    except (AttributeError, OSError):
-        handle = None
-
-    def gone() -> bool:
-        try:
-            os.kill(parent_pid, 0)
-        except ProcessLookupError:
-            return True
-        except PermissionError:
-            return False
-        try:
-            with open(f"/proc/{parent_pid}/stat", "rb") as stat:  # a zombie is gone too
-                return stat.read().rsplit(b")", 1)[1].split()[0] == b"Z"
-        except (OSError, IndexError):
-            return False
-
-    def watch() -> None:
-        if handle is not None:
-            select.select([handle], [], [])  # readable once the process has exited
-        else:
-            while not gone():
-                time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="crossval-exit-with-parent", daemon=True).start()
-
-
-def _tracked(function, index: int, item):
-    state = _CASE_STATE
-    if state is not None:
-        state[index] = 1
-    try:
-        return function(item)
-    finally:
-        if state is not None:
-            state[index] = 2
-
-
-def _terminate(pool) -> None:
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
-        try:
-            process.terminate()
-        except Exception:
-            pass
-
-
-def _pool_round(context, function, items: Sequence, batch: list[int], width: int, state, on_done) -> list[int]:
-    """One process pool over ``items[batch]``; returns the indexes lost to a worker that died (a broken pool)."""
-    if state is not None:
-        for i in batch:
-            state[i] = 0
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=width, mp_context=context,
-                                                  initializer=_worker_init, initargs=(os.getpid(), state))
-    futures: dict = {}
-    lost: list[int] = []
-    delivered = set()
-    stop_now = True
-
-    def deliver(future) -> None:
-        delivered.add(future)
-        index = futures[future]
-        try:
-            value = future.result()
-        except concurrent.futures.process.BrokenProcessPool:
-            lost.append(index)
-            return
-        except Exception as exc:  # pickling or worker-side crash outside run_case's own guard
-            on_done(index, None, _one_line(f"{type(exc).__name__}: {exc}"))
-            return
-        on_done(index, value, "")
-
-    try:
-        with one_blas_thread_for_children():  # workers start as cases are submitted; see crossval/runtime.py
-            for i in batch:
-                futures[pool.submit(_tracked, function, i, items[i])] = i
-        for future in concurrent.futures.as_completed(futures):
-            deliver(future)
-        stop_now = False
-    except KeyboardInterrupt:
-        for future in futures:
-            future.cancel()
-        running = [f for f in futures if f not in delivered and not f.cancelled()]
-        print(f"interrupted: finishing {len(running)} running case(s); interrupt again to stop now",
-              file=sys.stderr, flush=True)
-        try:
-            for future in concurrent.futures.as_completed(running):
-                deliver(future)
-            stop_now = False
-        except KeyboardInterrupt:
-            print("stopping now: the running cases are abandoned (they run again next time)", file=sys.stderr,
-                  flush=True)
-        raise
-    finally:
-        if stop_now:  # a second interrupt, a failed store write, a bug: do not wait for the running cases
-            _terminate(pool)
-        pool.shutdown(wait=True, cancel_futures=True)
-    return lost
-
-
-def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, Any, str], None]) -> None:
-    """``function`` over ``items`` on a process pool; ``on_done(index, value, failure)`` as each one finishes.
-
-    On Ctrl-C (or SIGTERM inside :func:`sigterm_as_interrupt`) the cases not started are cancelled, the running
-    ones (one per worker) finish and are handed to ``on_done`` (so a store keeps them), then KeyboardInterrupt is
-    raised; a second interrupt stops at once (the workers are terminated). Workers exit by themselves when this
-    process dies (see :func:`_exit_with`).
-
-    A worker dying under a case (segfault, out-of-memory kill) breaks a process pool: the cases that were
-    running are then run again, each alone in a fresh pool, and a case that kills its worker alone is handed
-    to ``on_done`` as a failure (:data:`CRASH_FAILURE`); the cases not started go on in parallel.
-    """
-    items = list(items)
-    if not items:
-        return
-    context = _mp_context()
-    try:
-        state = context.RawArray("b", len(items))
-    except OSError:  # no shared memory (e.g. /dev/shm full): after a crash, the lost cases run one at a time
-        state = None
-    finished: set[int] = set()
-
-    def done(index, value, failure):
-        finished.add(index)
-        on_done(index, value, failure)
-
-    pending = list(range(len(items)))
-    suspects: set[int] = set()
-    idle_breaks = 0
-    while pending:
-        alone = [i for i in pending if i in suspects]
-        batch = (alone if state is None else alone[:1]) if alone else pending
-        width = 1 if alone else max(1, min(workers, len(batch)))
-        lost = _pool_round(context, function, items, batch, width, state, done)
-        if lost:
-            if state is not None:
-                started = [i for i in lost if state[i] == 1]
-            else:  # untracked: one worker runs its batch in order, so the first lost case was running
-                started = sorted(lost)[:1] if width == 1 else sorted(lost)
-            if not started:  # died outside any case (killed while idle, or cannot start at all)
-                idle_breaks += 1
-                if idle_breaks >= 2:
-                    for i in lost:
-                        done(i, None, "worker processes die before running any case; see the messages above")
-            elif width == 1:  # one case at a time: the one that was running killed it
-                idle_breaks = 0
-                done(started[0], None, CRASH_FAILURE)
-            else:
-                idle_breaks = 0
-                suspects.update(started)
-        pending = [i for i in pending if i not in finished]
-
-
-def dask_worker_config() -> dict:
-    """dask settings for the local clusters crossval starts: no statistical profiler (it samples each task's stack
-    every 10 ms: ~5 % of a batched task) and no ``MALLOC_TRIM_THRESHOLD_`` from the nanny (set, it turns off glibc's
-    adaptive mmap threshold, so each large temporary of the batched fem is an mmap: measured +47 % CPU, 5000 cases
-    on 2 workers). Workers of a cluster of your own: ``MALLOC_MMAP_THRESHOLD_=33554432`` does about as well."""
-    import dask
-
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
-    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    return {"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}
-
-
-def _dask_client(workers: int | None, scheduler):
-    """(client, close) for ``scheduler``: an address, reached within :data:`DASK_CONNECT_TIMEOUT_S` or refused
-    (CrossvalError); a connected Client (not closed here); None: a local cluster of ``workers`` processes."""
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise CrossvalError('the dask executor needs dask.distributed: pip install "dask[distributed]"') from None
-    if isinstance(scheduler, Client):
-        return scheduler, lambda: None
-    if scheduler is None:  # one task per process at a time (the drops hold the GIL), one BLAS thread each
-        import dask
-
-        with one_blas_thread_for_children(), dask.config.set(dask_worker_config()):
-            client = Client(n_workers=workers or os.cpu_count(), threads_per_worker=1, processes=True,
-                            dashboard_address=None)
-        cluster = getattr(client, "cluster", None)
-
-        def close() -> None:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-        return client, close
-    if not isinstance(scheduler, str) or not scheduler.strip():
-        raise CrossvalError(f"--scheduler: expected an address such as tcp://host:8786, got {scheduler!r}")
-    _probe_scheduler(scheduler)  # an address nobody answers fails at once, not after dask's connect timeout
-    client = _connect_bounded(Client, scheduler)
-    return client, client.close
-
-
-def _scheduler_failure(exc: BaseException | None) -> str:
-    """Why a scheduler address gave no client, in words: never dask's own text of a garbled reply (an HTTP
-    server's bytes read as a frame length give 'Unable to allocate 3.07 EiB')."""
-    if exc is None or isinstance(exc, (TimeoutError, concurrent.futures.TimeoutError)):
-        return f"no answer within {DASK_CONNECT_TIMEOUT_S} s"
-    if isinstance(exc, (MemoryError, OverflowError, ValueError, TypeError, KeyError, UnicodeError, EOFError)) \
-            or type(exc).__module__.startswith(("msgpack", "pickle", "struct")):
-        return "it answers, but not in dask's protocol: another service on that port?"
-    if isinstance(exc, OSError) or "Comm" in type(exc).__name__:
-        return "the connection closed during the handshake"
-    text = _one_line(f"{type(exc).__name__}: {exc}")
-    return text if len(text) <= 160 else text[:157] + "..."
-
-
-def _connect_bounded(Client, scheduler: str):
-    """``Client(scheduler)`` within DASK_CONNECT_TIMEOUT_S + DASK_HANDSHAKE_MARGIN_S, or CrossvalError.
-
-    dask's ``timeout`` covers reaching the address; a peer that accepts and then says nothing (or says something
-    else than dask's protocol) can hold the handshake for minutes. The Client is made on a daemon thread and
-    given up on when the deadline passes (a client that connects after it is closed there)."""
-    outcome: dict = {}
-    lock = threading.Lock()  # the connecting thread and the deadline agree on who owns a late client
-
-    def connect() -> None:
-        try:
-            client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
-        except BaseException as exc:  # noqa: BLE001 - reported as one line below
-            with lock:
-                outcome.setdefault("error", exc)
-        else:
-            with lock:
-                late = "error" in outcome  # the deadline passed: nobody will use it
-                if not late:
-                    outcome["client"] = client
-            if late:
-                with contextlib.suppress(Exception):
-                    client.close(timeout=1)
-
-    thread = threading.Thread(target=connect, name="crossval-dask-connect", daemon=True)
-    thread.start()
-    thread.join(DASK_CONNECT_TIMEOUT_S + DASK_HANDSHAKE_MARGIN_S)
-    with lock:
-        if not outcome:
-            outcome["error"] = None  # no answer in time
-    if "client" in outcome:
-        return outcome["client"]
-    raise CrossvalError(f"--scheduler {scheduler}: no dask scheduler reached ({_scheduler_failure(outcome['error'])});"
-                        " start one (dask scheduler) or fix the address")
-
-
-def _probe_scheduler(address: str) -> None:
-    """Refuse at once a TCP address with no port or an impossible one, or where nothing listens (dask's own
-    connect retries a refused connection until its timeout)."""
-    import socket
-    import urllib.parse
-
-    parts = urllib.parse.urlsplit(address if "://" in address else f"tcp://{address}")
-    if parts.scheme not in ("tcp", "tls"):
-        return  # another transport (inproc, ucx, ...): dask's own connect decides
-    try:
-        host, port = parts.hostname, parts.port
-    except ValueError:
-        host, port = parts.hostname, -1
-    if not host or port is None or not 0 < port < 65536:
-        raise CrossvalError(f"--scheduler {address}: expected host:port with a port in 1..65535, such as "
-                            "tcp://host:8786")
-    try:
-        socket.create_connection((host, port), timeout=DASK_CONNECT_TIMEOUT_S).close()
-    except OSError as exc:
-        reason = "nothing listens there" if isinstance(exc, ConnectionRefusedError) else _one_line(str(exc))
-        raise CrossvalError(f"--scheduler {address}: no dask scheduler reached ({reason}); start one (dask "
-                            "scheduler) or fix the address") from None
-
-
-def _dask_map(function, items: Sequence, workers: int | None, scheduler, on_done, connected=None) -> None:
-    """Same as :func:`local_map` on a dask.distributed cluster (``scheduler``: address, Client, or None = local;
-    ``connected``: the (client, close) of :func:`_dask_client`, made by the caller).
-
-    A dask cluster unpickles and runs whatever tasks it is sent: connect only to a scheduler you trust, on a
-    network you trust (dask's TLS/``security`` options are the place for anything else).
-    """
-    from dask.distributed import as_completed
-
-    client, close = connected or _dask_client(workers, scheduler)
-    try:
-        futures = client.map(function, list(items), pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        try:
-            for future in as_completed(futures):
-                try:
-                    value = future.result()
-                except Exception as exc:  # a killed worker, a lost connection: this case fails, the sweep goes on
-                    on_done(index[future.key], None, _one_line(f"{type(exc).__name__}: {exc}"))
-                else:
-                    on_done(index[future.key], value, "")
-        except BaseException:
-            client.cancel(futures)
-            raise
-    finally:
-        close()
-
-
-def _check_executor(executor: str, workers, scheduler) -> None:
-    if executor not in ("local", "dask"):
-        raise CrossvalError(f"executor: expected 'local' or 'dask', got {executor!r}")
-    if scheduler is not None and executor != "dask":
-        raise CrossvalError("--scheduler: only with --executor dask (the local executor runs on this machine)")
-    if workers is None:
-        return
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise CrossvalError(f"--workers: must be an integer >= 1, got {workers!r}")
-    if scheduler is not None:
-        raise CrossvalError("--workers: a dask scheduler's cluster has its own workers; drop --workers")
-    cores = os.cpu_count() or 1
-    if executor == "local" and workers > MAX_WORKERS_PER_CORE * cores:
-        raise CrossvalError(f"--workers {workers}: more than {MAX_WORKERS_PER_CORE} per core ({cores} cores) only "
-                            "fight over the cores; use at most " + str(MAX_WORKERS_PER_CORE * cores))
 
 
 #: batched fem tasks of a sweep (``run_sweep(batch=True)``, the automatic chunk size of :func:`batch_task_size`):
@@ -872,15 +346,11 @@ BATCH_MIN_CASES = 16
 
 
 def batch_task_size(cases: int, slots: int) -> int:
-    """Cases per batched task (the automatic chunk size): ``cases`` cut into rounds of
-    ``slots x BATCH_TASKS_PER_WORKER`` equal tasks, as few rounds as keep a task within
-    :data:`BATCH_TASK_MAX_CASES`; raised to :data:`BATCH_TASK_MIN_CASES` but never past an equal share per slot."""
-    slots = max(1, int(slots))
-    per_round = slots * BATCH_TASKS_PER_WORKER
-    rounds = max(1, math.ceil(cases / (per_round * BATCH_TASK_MAX_CASES)))
-    size = math.ceil(cases / (per_round * rounds))
-    size = max(size, min(BATCH_TASK_MIN_CASES, math.ceil(cases / slots)))
-    return max(1, size)
+    """Cases per batched task (the automatic chunk size, :func:`crossval.exec.plan.task_size`): a task per slot
+    and round, as few rounds as keep a task within :data:`BATCH_TASK_MAX_CASES`, at least
+    :data:`BATCH_TASK_MIN_CASES` unless that would leave a slot idle."""
+    return task_size(cases, slots, most=BATCH_TASK_MAX_CASES, least=BATCH_TASK_MIN_CASES,
+                     per_slot=BATCH_TASKS_PER_WORKER)
 
 
 def _batchable_case(case: SweepCase) -> bool:
@@ -923,13 +393,33 @@ def _sweep_task(task: tuple[bool, tuple[SweepCase, ...]]) -> tuple[list[dict], f
     return records, time.perf_counter() - start, time.process_time() - cpu
 
 
-def _slots(executor: str, workers: int | None, connected) -> int:
-    if executor == "local" or connected is None:
-        return workers or os.cpu_count() or 1
-    try:
-        return max(1, sum(connected[0].nthreads().values()))
-    except Exception:  # a scheduler without workers yet, an old client
-        return workers or 1
+class _Store:
+    """The sweep's records in the study store (:class:`crossval.exec.store.JsonlStore`: locked against a second
+    sweep, one write per record as it arrives, so an interruption loses none and a failed write leaves no torn
+    record). A file none of whose lines is a sweep record is refused, not appended to."""
+
+    def __init__(self, path):
+        self.file = JsonlStore(path, busy="another sweep is running on this store; wait for it to finish (then "
+                               "rerun: only missing cases run) or give another --store", runs="sweeps")
+        self.path = self.file.path
+        self.records, self.unusable, store_like, self.by_key = _parse_store(self.file.data)
+        try:
+            if not store_like:
+                raise CrossvalError(f"--store {self.path}: this file is not a sweep store (no line of it is a "
+                                    "record); give a new or a store file")
+            self.file.end_torn_line()
+        except BaseException:
+            self.close()
+            raise
+        self.ids: set[str] = set(self.records)
+
+    def append(self, record: dict) -> None:
+        if self.path:
+            self.file.append([record], "a record", f"the {len(self.ids)} case(s) stored")
+            self.ids.add(record["case_id"])
+
+    def close(self) -> None:
+        self.file.close()
 
 
 def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int | None = None, scheduler=None,
@@ -978,7 +468,7 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
     records written before it are kept.
     """
     start = time.perf_counter()
-    _check_executor(executor, workers, scheduler)
+    pool = Executor(executor, workers, scheduler)
     cases = [c if isinstance(c, SweepCase) else SweepCase(**c) for c in cases]
     ids = [c.case_id for c in cases]
     unique = set(ids)
@@ -1002,10 +492,10 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         records: dict[str, dict] = {i: stored[i] for i in ids if i in stored}
         todo_ids = list(dict.fromkeys(i for i in ids if i not in records))  # a case listed twice runs once
         todo = [cases[ids.index(i)] for i in todo_ids]
-        connected = _dask_client(workers, scheduler) if todo and executor == "dask" else None  # before the bar
-        kept = (connected[0], lambda: None) if connected else None  # open for a second round; closed below
-        bar = _Progress(len(unique), len(unique) - len(todo), progress)
-        slots = _slots(executor, workers, connected)
+        if todo:
+            pool.open()  # a dask cluster is reached before the bar starts; kept for a second round, closed below
+        bar = Progress(len(unique), len(unique) - len(todo), progress)
+        slots = pool.slots
         plan = _plan_tasks(todo, batch, slots)
         current = plan
         stats = {"compute": 0.0, "cpu": 0.0, "map": 0.0}
@@ -1041,10 +531,7 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
         def run(tasks) -> None:
             items = [(batched, tuple(todo[i] for i in members)) for batched, members in tasks]
             tic = time.perf_counter()
-            if executor == "local":
-                local_map(_sweep_task, items, slots, task_done)
-            else:
-                _dask_map(_sweep_task, items, workers, scheduler, task_done, kept)
+            pool.map(_sweep_task, items, task_done)
             stats["map"] += time.perf_counter() - tic
 
         try:
@@ -1062,8 +549,7 @@ def run_sweep(cases: Sequence[SweepCase], executor: str = "local", workers: int 
             raise
         finally:
             bar.close()
-            if connected:
-                connected[1]()
+            pool.close()
             if moved:
                 log(f"warning: --store {store}: {len(moved)} case(s) ran on another scenario content, settings or "
                     "versions than this machine has now (a file edited during the sweep, or workers with other files "
@@ -1180,7 +666,7 @@ def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence
     what was kept).
     """
     scenario_mod.scenario_path(scenario_name)  # an unknown scenario is a usage error, before any worker starts
-    _check_executor(executor, workers, scheduler)
+    check_executor(executor, workers, scheduler)
     if store is not None:  # a file past ``ulimit -f`` (no room for one record) is refused too; a store that
         # fills up during the run keeps its whole records and says so (exit 1), and a rerun resumes
         check_writable(store, "--store", kind="append", size=STORE_RECORD_BYTES)
@@ -1193,7 +679,7 @@ def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence
     check_cases(cases, points, _corners(axes))
     ok, reason = engines.get(engine).availability()
     if not ok:
-        print(f"error: engine {engine} is not available: {_one_line(reason)}", file=sys.stderr)
+        print(f"error: engine {engine} is not available: {one_line(reason)}", file=sys.stderr)
         return 1
     try:
         result = run_sweep(cases, executor=executor, workers=workers, scheduler=scheduler, store=store,
