@@ -104,7 +104,24 @@ def test_one_extreme_case_each_passes_at_the_defaults(engine, label):
     row = _row(engine, label)
     assert row.verdict == "pass", (row.reason, row.errors)
     assert set(row.errors) == {"tip_rel_disp", "tip_rel_acc", "root_stress"}
-    assert row.wall_time_s < 10
+    # judged against the reference of its kinematics (a reference: against its own converged settings), within
+    # the accuracy it claims itself: Engine.tolerance (its TOLERANCES) or, for a reference, REFERENCE_TOLERANCE.
+    # The peak error is |deviation| / |peak| and the claim's band rel |peak| + abs_frac range(ref) with
+    # range <= 2 |peak|, so a held claim means error <= rel + 2 abs_frac
+    eng = engines.get(engine)
+    if eng.CAPABILITIES.reference:
+        assert row.reference == f"{engine} converged"
+        claims = {c: (scales.REFERENCE_TOLERANCE, 0.0) for c in row.errors}
+    else:
+        assert row.reference == engines.reference_for(engine)
+        claims = {c: (eng.tolerance(c).rel, eng.tolerance(c).abs_frac) for c in row.errors}
+    for channel, error in row.errors.items():
+        rel, abs_frac = claims[channel]
+        assert row.tolerances[channel] == rel, channel
+        assert math.isfinite(error) and 0 <= error <= rel + 2 * abs_frac, (channel, error, rel, abs_frac)
+    # the wall time is recorded (nan when it is not), not bounded: a speed limit on a shared machine fails on load,
+    # not on a defect; speed is checked by `python -m crossval bench`, not by the tests
+    assert math.isfinite(row.wall_time_s) and row.wall_time_s > 0
 
 
 def test_mujoco_refuses_a_beam_below_its_mass_floor_in_one_line():
