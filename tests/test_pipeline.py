@@ -11,6 +11,9 @@ import pytest
 from crossval import engines, pipeline, scenario
 from crossval.compare import claim_for, compare, requirement_for
 from crossval.errors import ScenarioError
+from crossval.result import COMPARED
+
+from conftest import default_run
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -71,20 +74,133 @@ def test_failed_engine_is_reported_and_the_rest_goes_on(quick_report):
     assert "**FAILED**" in index and re.search(r"hao_chen_2015.*`ifdm`.* pass", index)
 
 
+def _table_row(page: str, label: str) -> list[str]:
+    """The cells after the first of the markdown table row whose first cell is ``label``."""
+    for line in page.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[0] == label:
+            return cells[1:]
+    raise AssertionError(f"no row {label!r} on the page")
+
+
+def _number(cell: str) -> float:
+    return float(re.match(r"[-+0-9.e]+", cell).group())
+
+
+def _exact_beam_frequencies(count: int) -> np.ndarray:
+    """Clamped-free beam with a tip mass m2, from the scenario file's raw inputs: the roots b of
+    1 + cos b cosh b + mu b (cos b sinh b - sin b cosh b) = 0 (mu = m2 / rho A L; divided by cosh b to stay finite),
+    f = b^2 / (2 pi L^2) sqrt(E I / rho A) with a circular section, A = pi r^2, I = pi r^4 / 4."""
+    from scipy.optimize import brentq
+
+    beam = scenario.load("hao_chen_2015").beam
+    area, inertia = np.pi * beam.radius**2, np.pi * beam.radius**4 / 4
+    mu = beam.tip_mass / (beam.density * area * beam.length)
+
+    def equation(b):
+        return 1 / np.cosh(b) + np.cos(b) + mu * b * (np.cos(b) * np.tanh(b) - np.sin(b))
+
+    grid = np.linspace(0.5, (count + 1) * np.pi, 20000)
+    values = equation(grid)
+    roots = [brentq(equation, grid[i], grid[i + 1], xtol=1e-14)
+             for i in np.nonzero(np.sign(values[:-1]) != np.sign(values[1:]))[0][:count]]
+    b = np.array(roots)
+    return b**2 / (2 * np.pi * beam.length**2) * np.sqrt(beam.youngs_modulus * inertia / (beam.density * area))
+
+
+def _duffing_by_integration():
+    """(frequency [Hz], amplitude [m]) of the paper's main body m1 y'' + k0 y + e y^3 = 0 started at y = 0 with the
+    impact speed sqrt(2 g H), by direct integration (scipy's DOP853 to a 1e-12 relative tolerance) to the first
+    turning point, a quarter of the period of this symmetric oscillator."""
+    from scipy.integrate import solve_ivp
+
+    scn = scenario.load("hao_chen_2015")
+    m, k0, e = scn.main_body.mass, scn.cushion.k0, scn.cushion.e
+    v0 = np.sqrt(2 * scn.drop.gravity * scn.drop.height)
+    turning = lambda t, y: y[1]
+    turning.terminal, turning.direction = True, -1
+    sol = solve_ivp(lambda t, y: [y[1], -(k0 * y[0] + e * y[0] ** 3) / m], (0, 1.0), [0.0, v0], method="DOP853",
+                    rtol=1e-12, atol=1e-15, events=turning)
+    quarter, = sol.t_events[0]
+    return 1 / (4 * quarter), sol.y_events[0][0][0]
+
+
 def test_paper_page_reproduces_tables(quick_report):
+    """The page's numbers against independent computations, each to the page's printed rounding (half a unit of
+    its last digit) plus the computation's own error (negligible: root and integration tolerances 1e-12):
+    Table 3 from the frequency equation solved here; the paper's modes 1-3 are the same roots to the paper's own
+    printed digits (its modes 4-5 are a coarse FEM's, the page says); fem's frequencies are upper bounds of the
+    exact ones (a consistent-mass FEM is Rayleigh-Ritz); Table 2 from the Duffing oscillator integrated here;
+    Fig. 5's errors from the two engines' runs, peaks taken here, equal to the step study's row at the same step."""
     folder, _ = quick_report
     paper = (folder / "paper.md").read_text()
-    assert "195.63" in paper and "7.320 %" in paper and "Table 2" in paper
+    assert "## Table 2" in paper and "## Table 3" in paper and "## Figure 5: FEM vs IFDM" in paper
+
+    exact = _exact_beam_frequencies(5)
+    shown = np.array([_number(c) for c in _table_row(paper, "exact roots of the frequency equation")])
+    np.testing.assert_allclose(shown, exact, rtol=0, atol=0.5e-3 + 1e-9)  # printed with 3 decimals
+    # the paper's Table 3 (195.63, 1967.7, 6144.4 Hz: typed from the paper, not read from crossval)
+    for ours, theirs, half_digit in zip(exact, (195.63, 1967.7, 6144.4), (0.005, 0.05, 0.05)):
+        assert abs(ours - theirs) <= half_digit, (ours, theirs)
+    assert [_number(c) for c in _table_row(paper, "paper Table 3")][:3] == [195.63, 1967.7, 6144.4]
+    fem = np.array([_number(c) for c in _table_row(paper, "`fem`")])
+    assert np.all(fem >= exact - 0.5e-3), (fem, exact)
+
+    f_main, amplitude = _duffing_by_integration()
+    paper_hz, exact_hz, hb_hz, gap, ratio = _table_row(paper, "72")  # e = 72 N/cm^3, the baseline
+    assert _number(exact_hz) == pytest.approx(f_main, abs=0.5e-3 + 1e-9)
+    # first-order harmonic balance, omega^2 = (k0 + 3/4 e A^2) / m1, at the integrated amplitude
+    scn = scenario.load("hao_chen_2015")
+    hb = np.sqrt((scn.cushion.k0 + 0.75 * scn.cushion.e * amplitude**2) / scn.main_body.mass) / (2 * np.pi)
+    assert _number(hb_hz) == pytest.approx(hb, abs=0.5e-3 + 1e-9)
+    assert _number(paper_hz) == 14.32  # the paper's Table 2 at e = 72 N/cm^3
+    assert _number(gap) == pytest.approx(100 * (14.32 / f_main - 1), abs=0.5e-2 + 1e-9)
+    assert _number(ratio) == pytest.approx(f_main / exact[0], abs=0.5e-4 + 1e-9)
+
+    # Fig. 5, "this run": ||peak_ifdm| - |peak_fem|| / |peak_fem| from fem's and ifdm's own runs at their defaults
+    reference, ifdm = default_run("fem", "hao_chen_2015"), default_run("ifdm", "hao_chen_2015")
+    row = next(line for line in paper.splitlines() if line.startswith("| this run: `fem` vs `ifdm`"))
+    label, *cells = [c.strip() for c in row.strip().strip("|").split("|")]
+    for channel, cell in zip(COMPARED, cells):
+        peak_fem, peak_ifdm = np.abs(reference[channel]).max(), np.abs(ifdm[channel]).max()
+        assert _number(cell) == pytest.approx(100 * abs(peak_ifdm - peak_fem) / peak_fem, abs=0.5e-3 + 1e-9)
+    # the same numbers by the step study's run at the step the default chose (its own run of ifdm)
+    dt_used = re.search(r"dt_used=([0-9.e+-]+)", label).group(1)
+    assert _table_row(paper, f"n_segments=20, dt={float(dt_used):g}")[:3] == cells, (label, dt_used)
+    # the paper's own FEM-vs-IFDM figures (section 3, typed from the paper) are shown beside ours, and ours is closer
+    assert _table_row(paper, "paper: FEM vs IFDM") == ["7.320 %", "5.220 %", "3.420 %"]
+    assert all(_number(c) < p for c, p in zip(cells, (7.32, 5.22, 3.42)))
 
 
-def test_comparison_of_identical_runs_is_perfect(baseline):
-    result = engines.get("fem").run(baseline)
-    pair = compare(result, result)
-    for channel, c in pair.channels.items():
-        assert c.peak_error == 0 and c.nrmse == 0 and c.passed
-        if channel in ("tip_rel_disp", "tip_rel_acc", "root_stress"):  # main-body channels get no ISO rating
-            assert c.iso.overall == pytest.approx(1.0) and c.iso.grade == "excellent"
-        assert abs(c.time_shift) < 1e-12
+def test_comparison_finds_a_known_scale_and_a_known_delay():
+    """compare on copies of one fem run altered by a known amount, the expected numbers set by construction:
+    root_stress times 1.02 is a 2 % peak error (to rounding), a failed 1 % requirement, no time shift, and leaves
+    the other channels exact (error 0, ISO 1 'excellent'); every channel delayed by 20 samples (0.2 ms, peaks stay
+    in the window) keeps the peaks, moves them 20 dt later, and the estimated shift is 20 dt within one sample (the
+    cross-correlation's resolution, tests/test_metrics.py)."""
+    from crossval.result import TimeHistory
+
+    ref = default_run("fem", "hao_chen_2015")
+    scaled = TimeHistory(ref.time, {**ref.channels, "root_stress": 1.02 * ref["root_stress"]}, "fem", ref.scenario)
+    pair = compare(ref, scaled)
+    stress = pair.channels["root_stress"]
+    assert stress.peak_error == pytest.approx(0.02, rel=1e-12) and stress.verdict == "fail" and pair.failed
+    assert stress.iso.overall < 1 and abs(stress.time_shift) < 1e-12
+    for channel in ("tip_rel_disp", "tip_rel_acc"):
+        c = pair.channels[channel]
+        assert c.peak_error == 0 and c.nrmse == 0 and c.passed and abs(c.time_shift) < 1e-12
+        assert c.iso.overall == pytest.approx(1.0) and c.iso.grade == "excellent"
+
+    k = 20
+    dt = ref.time[1] - ref.time[0]
+    delayed = TimeHistory(ref.time, {c: np.concatenate([np.full(k, v[0]), v[:-k]]) for c, v in ref.channels.items()},
+                          "fem", ref.scenario)
+    pair = compare(ref, delayed)
+    for channel in COMPARED:
+        c = pair.channels[channel]
+        assert c.peak_error == 0 and c.peak_time_difference == pytest.approx(k * dt, rel=1e-9), channel
+        assert c.time_shift == pytest.approx(k * dt, abs=dt), channel
+        assert c.nrmse > 0 and c.iso.overall < 1, channel
 
 
 def test_claim_override_from_scenario_and_the_default_requirement(baseline):
