@@ -1,8 +1,6 @@
 """The command line's contracts: JSON output, exit codes, one-line errors without tracebacks."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -88,20 +86,21 @@ def test_malformed_toml_file(tmp_path):
     assert proc.returncode == 2 and "malformed TOML" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_shipped_scenarios_are_found_from_any_directory(tmp_path):
-    """After pip install, scenario names resolve against the package, not the working directory."""
-    proc = subprocess.run([sys.executable, "-m", "crossval", "run", "hao_chen_2015", "--json", "--no-uncertainty"],
-                          capture_output=True, text=True, cwd="/")
+def test_shipped_scenarios_are_found_from_any_directory(tmp_path, monkeypatch):
+    """After pip install, scenario names resolve against the package, not the working directory (read when a name
+    is resolved, Path.cwd(), so changing it in this process is what another directory's shell would do)."""
+    monkeypatch.chdir("/")
+    proc = _cli("run", "hao_chen_2015", "--json", "--no-uncertainty")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["scenario"] == "hao_chen_2015"
-    listing = subprocess.run([sys.executable, "-m", "crossval", "list"], capture_output=True, text=True, cwd=tmp_path)
+    monkeypatch.chdir(tmp_path)
+    listing = _cli("list")
     assert listing.returncode == 0 and "tip_mass_40g" in listing.stdout and "shipped" in listing.stdout
 
 
 def test_run_json_carries_uncertainty_and_warnings():
     """A reference engine's peaks come with u_num (GCI); a 0.5 kg tip mass on the linear fem warns."""
-    proc = subprocess.run([sys.executable, "-m", "crossval", "run", "hao_chen_2015", "--json",
-                           "--set", "beam.tip_mass=0.5"], capture_output=True, text=True)
+    proc = _cli("run", "hao_chen_2015", "--json", "--set", "beam.tip_mass=0.5")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert set(data["uncertainty"]) >= {"tip_rel_disp", "tip_rel_acc", "root_stress"}

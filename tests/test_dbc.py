@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,6 +11,8 @@ import pytest
 from crossval import engines, scenario
 from crossval.reference import modes
 from crossval.studies import dbc
+
+from conftest import cli
 
 BASE = scenario.load("hao_chen_2015")
 BEAM = BASE.beam
@@ -69,15 +69,13 @@ def test_a_prescribed_pulse_has_no_cushion_check():
 
 
 def test_dbc_cli_json():
-    out = subprocess.run([sys.executable, "-m", "crossval", "dbc", "hao_chen_2015", "--count", "3", "--json"],
-                         capture_output=True, text=True, timeout=300)
+    out = cli("dbc", "hao_chen_2015", "--count", "3", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     boundary = data["boundaries"][0]
     assert boundary["engine"] == "fem" and len(boundary["points"]) == 3
     assert data["cushion_check"]["scenario"] == "hao_chen_2015"
-    bad = subprocess.run([sys.executable, "-m", "crossval", "dbc", "hao_chen_2015", "--durations", "x"],
-                         capture_output=True, text=True, timeout=60)
+    bad = cli("dbc", "hao_chen_2015", "--durations", "x")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--durations" in bad.stderr
 
 
@@ -117,8 +115,6 @@ def test_ifdm_on_the_shortest_pulse_is_marked_beyond_a_tight_requirement():
 def test_a_boundary_point_off_the_exact_one_by_more_than_the_requirement_is_marked():
     """The CLI marks fem's 2.9e-4 at T1 / 20 (its mesh's error on the higher modes, test above) at a 0.01 %
     requirement, in its JSON and its text, and nothing at the default 1 %."""
-    from conftest import cli
-
     pulse = scenario.load("shock_half_sine")  # a shock machine: no cushion check to run
     t1 = dbc.first_period(pulse)
     args = ("dbc", "shock_half_sine", "--engines", "fem", "--durations", f"{t1 / 20:.8g},{t1 / 10:.8g}")

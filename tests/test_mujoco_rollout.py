@@ -12,9 +12,6 @@ equal chunks, whose buffer is reused) inside them.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -24,6 +21,8 @@ pytest.importorskip("mujoco.rollout", reason="this mujoco has no mujoco.rollout:
 from crossval import engines, scenario  # noqa: E402
 from crossval.engines.mujoco import rollout  # noqa: E402
 from crossval.errors import CrossvalError, SettingsError, UnsupportedScenario  # noqa: E402
+
+from conftest import cli  # noqa: E402
 
 SAME_ARITHMETIC = 1e-12
 WINDOW = {"drop.duration": 0.006}
@@ -122,7 +121,6 @@ def test_bad_input_is_one_line():
 
 
 def test_cli_refuses_bad_rollout_members_in_one_line():
-    proc = subprocess.run([sys.executable, "-m", "crossval", "bench", "--rollout", "--rollout-members", "0"],
-                          capture_output=True, text=True)
+    proc = cli("bench", "--rollout", "--rollout-members", "0")
     assert proc.returncode == 2 and "--rollout: members and repeats must be >= 1" in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -2,8 +2,6 @@
 
 import json
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,7 +11,7 @@ from crossval.compare import claim_for, compare, requirement_for
 from crossval.errors import ScenarioError
 from crossval.result import COMPARED
 
-from conftest import default_run
+from conftest import cli, default_run
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -217,8 +215,7 @@ def test_claim_override_from_scenario_and_the_default_requirement(baseline):
 def test_compare_cli_json():
     """ifdm (linear) is judged against fem, which compare runs on its own; the JSON names the reference and carries
     both the verdict at the requirement (10 % here: a pass) and the engine's claim."""
-    proc = subprocess.run([sys.executable, "-m", "crossval", "compare", "hao_chen_2015", "--engines", "ifdm",
-                           "--require", "10%", "--json"], capture_output=True, text=True)
+    proc = cli("compare", "hao_chen_2015", "--engines", "ifdm", "--require", "10%", "--json")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     comparison = data["comparisons"][0]
@@ -233,8 +230,7 @@ def test_compare_cli_json():
 
 def test_compare_exits_1_on_a_failed_verdict_and_takes_engine_options():
     """A too-coarse ifdm step (--opt ifdm.dt=...) fails the default 1 % requirement: compare exits 1, says FAIL."""
-    proc = subprocess.run([sys.executable, "-m", "crossval", "compare", "hao_chen_2015", "--engines", "ifdm",
-                           "--opt", "ifdm.dt=1e-4"], capture_output=True, text=True)
+    proc = cli("compare", "hao_chen_2015", "--engines", "ifdm", "--opt", "ifdm.dt=1e-4")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "FAIL at the requirement" in proc.stdout
 

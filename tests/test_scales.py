@@ -10,8 +10,6 @@ the slow one runs the whole study.
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
 
@@ -19,6 +17,8 @@ from crossval import engines, scenario
 from crossval.engines import scaling
 from crossval.studies import scales
 from crossval.validity import envelope_quantities
+
+from conftest import cli
 
 BASE = scenario.load(scales.BASE_SCENARIO)
 DROPS = [n for n in scenario.shipped_scenarios() if not scenario.load(n).excitation.prescribed]
@@ -135,16 +135,13 @@ def test_mujoco_refuses_a_beam_below_its_mass_floor_in_one_line():
 
 
 def test_scales_cli_prints_the_table_and_refuses_bad_input():
-    def cli(*args):
-        return subprocess.run([sys.executable, "-m", "crossval", "scales", *args], capture_output=True, text=True)
-
-    proc = cli("--engines", "fem", "--cases", "length", "--json")
+    proc = cli("scales", "--engines", "fem", "--cases", "length", "--json")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert [r["case"] for r in data["rows"]] == ["length x0.01", "length x100"]
     assert all(r["verdict"] == "pass" and r["worst_error"] < 1e-4 for r in data["rows"])
     for bad in (("--engines", "femm"), ("--cases", "size")):
-        proc = cli(*bad)
+        proc = cli("scales", *bad)
         assert proc.returncode == 2 and proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1
         assert "Traceback" not in proc.stderr
 
