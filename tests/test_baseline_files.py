@@ -263,8 +263,14 @@ def test_a_shorter_stored_window_fails(folder, result):
 def test_the_shipped_noise_floors_are_within_the_bound():
     floors = baseline.read_noise(baseline.BASELINE_DIR)
     assert floors and all(0 <= v < baseline.MAX_NOISE for e in floors.values() for v in e.values())
-    # the bound is what keeps the check sharp (2 abs_frac + rtol < SHARPNESS at NOISE_MARGIN x the floor)
-    assert 3 * baseline.NOISE_MARGIN * baseline.MAX_NOISE == pytest.approx(baseline.SHARPNESS)
+    # the bound is what keeps the check sharp: the tolerances the check derives from every shipped floor
+    # (NOISE_MARGIN x the floor, baseline.tolerances) let no change of SHARPNESS of a channel's range through,
+    # 2 abs_frac + rtol < SHARPNESS (MAX_NOISE is defined from SHARPNESS: comparing the two constants could not fail)
+    for engine, channels in floors.items():
+        tolerance = baseline.tolerances(engine, baseline.BASELINE_DIR)
+        for channel in channels:
+            tol = tolerance[channel]
+            assert tol.noise == channels[channel] and 2 * tol.abs_frac + tol.rtol < baseline.SHARPNESS, (engine, channel)
 
 
 def test_a_noise_floor_just_below_the_bound_is_used(folder):
