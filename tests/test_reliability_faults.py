@@ -281,7 +281,10 @@ def test_a_terminated_sweep_leaves_no_process_and_keeps_its_store(tmp_path, how)
 
 @linux_only
 def test_a_second_interrupt_stops_at_once(tmp_path):
-    """The first SIGINT lets the running cases finish (seconds each here), the second terminates the workers."""
+    """The first SIGINT lets the running cases finish (a finished case is stored), the second terminates the
+    workers: the cases running at the interrupts never reach the store. Checked on the store, not on a clock: an
+    n_elements=400 case takes 5-25 s (one core, idle to loaded), far beyond the ~1.3 s from the workers' start to
+    the second interrupt, so a second interrupt that waited for them would leave them stored."""
     store = tmp_path / "s.jsonl"
     proc = _start(["sweep", "hao_chen_2015", "--grid", "drop.height=0.3:1.5:8", "--opt", "n_elements=400",
                    "--workers", "2", "--no-progress", "--no-batch", "--store", str(store)], tmp_path)
@@ -289,12 +292,12 @@ def test_a_second_interrupt_stops_at_once(tmp_path):
         family = _wait_for(lambda: (lambda d: d if len(d) >= 4 else None)(_descendants(proc.pid)), 60, "workers")
         time.sleep(1.0)  # the workers are inside their first (slow) cases
         family = _descendants(proc.pid)
+        before = len(_lines(store))
         proc.send_signal(signal.SIGINT)
         time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
-        start = time.monotonic()
-        assert proc.wait(timeout=60) == 130
-        assert time.monotonic() - start < 3, "the second interrupt waited for the running cases"
+        assert proc.wait(timeout=60) == 130  # the timeout keeps a hang from stalling the suite
+        assert len(_lines(store)) == before, "the second interrupt waited for the running cases"
     finally:
         proc.kill()
         proc.wait()
@@ -449,16 +452,30 @@ def test_a_torn_last_line_is_repaired_and_counted(tmp_path, capsys):
 
 
 def test_a_locked_store_is_refused_at_once(tmp_path, capsys, monkeypatch):
+    """Refused without waiting for the holder, checked on the calls rather than on a clock: every lock asked for
+    is non-blocking (LOCK_NB: a blocking flock would wait until the holder lets go) and nothing sleeps (no retry
+    loop); and no case runs."""
     store = tmp_path / "s.jsonl"
     store.write_text("")
     monkeypatch.setattr(crossval.exec, "local_map", lambda *a, **k: pytest.fail("ran although the store is locked"))
     with store.open("a") as holder:
         fcntl.flock(holder, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        start = time.monotonic()
+        real_flock, asked, slept = fcntl.flock, [], []
+
+        def flock(fd, operation):
+            asked.append(operation)
+            return real_flock(fd, operation)
+
+        monkeypatch.setattr(fcntl, "flock", flock)
+        monkeypatch.setattr(time, "sleep", slept.append)
         code, out, err = _main(["sweep", "hao_chen_2015", "--grid", "drop.height=1,2", "--no-progress",
                                 "--store", str(store)], capsys)
-    assert code == 2 and time.monotonic() - start < 5
+    monkeypatch.undo()
+    assert code == 2
     assert "another sweep is running on this store" in _one_line_error(err)
+    locks = [op for op in asked if op & (fcntl.LOCK_EX | fcntl.LOCK_SH)]
+    assert locks and all(op & fcntl.LOCK_NB for op in locks), asked
+    assert slept == []
 
 
 @linux_only
@@ -467,10 +484,11 @@ def test_two_sweeps_on_one_store_the_second_is_refused(tmp_path):
                   "--no-batch"]
     proc, store, _ = _started_sweep(tmp_path, sweep=long_sweep)
     try:
-        start = time.monotonic()
+        # refused while the first still runs (1000 cases: minutes): a second that waited for the lock would get it
+        # only once the first had finished, so the first still running is the check, not a clock (the timeout
+        # only keeps a hang from stalling the suite)
         second = _cli(*long_sweep, "--store", str(store), cwd=tmp_path)
-        elapsed = time.monotonic() - start
-        assert second.returncode == 2 and elapsed < 20, (second.returncode, elapsed, second.stderr[-2000:])
+        assert second.returncode == 2, (second.returncode, second.stderr[-2000:])
         assert "another sweep" in _one_line_error(second.stderr)
         assert proc.poll() is None, "the first sweep stopped"
     finally:
@@ -512,15 +530,25 @@ def test_bad_sweep_input_is_exit_2_before_any_worker_starts(capsys, monkeypatch,
     _one_line_error(err)
 
 
-def test_an_unreachable_dask_scheduler_is_exit_2_at_once():
-    """Nothing listens on port 1: refused at once, not after dask's connect timeout; an impossible port too."""
+def test_an_unreachable_dask_scheduler_is_exit_2_at_once(capsys, monkeypatch):
+    """Nothing listens on port 1: refused at once by the probe's refused connection (its reason, "nothing listens
+    there"), not after dask's connect timeout (whose reason is "no answer within"); an impossible port before any
+    connection; dask's Client never made. Checked on the path taken, not on a clock."""
+    dask_distributed = pytest.importorskip("dask.distributed")
+    made = []
+
+    class Client:  # what sweeps imports from dask.distributed: records an attempt to connect
+        def __init__(self, *args, **kwargs):
+            made.append(args)
+            raise OSError("not to be connected in this test")
+
+    monkeypatch.setattr(dask_distributed, "Client", Client)
     for address, expected in [("tcp://127.0.0.1:1", "nothing listens there"), ("localhost:99999", "port in 1..65535")]:
-        start = time.monotonic()
-        proc = _cli(*SWEEP[:4], "--executor", "dask", "--scheduler", address, timeout=60)
-        elapsed = time.monotonic() - start
-        assert proc.returncode == 2 and elapsed < cluster.DASK_CONNECT_TIMEOUT_S, (elapsed, proc.stderr)
-        line = _one_line_error(proc.stderr)
-        assert f"--scheduler {address}" in line and expected in line, line
+        code, out, err = _main([*SWEEP[:4], "--executor", "dask", "--scheduler", address], capsys)
+        assert code == 2, err
+        line = _one_line_error(err)
+        assert f"--scheduler {address}" in line and expected in line and "no answer within" not in line, line
+    assert made == []
 
 
 # ---------------------------------------------------------------------------------------------- pipes
