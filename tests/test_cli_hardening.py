@@ -55,12 +55,14 @@ def test_a_closed_stdout_is_refused_before_anything_runs():
 
 
 @linux_only
-def test_stdout_on_dev_full_is_refused_before_the_run():
-    start = time.monotonic()
-    proc = _shell(f"{PY} run hao_chen_2015 --engine fem > /dev/full")
+def test_stdout_on_dev_full_is_refused_before_the_run(tmp_path):
+    """Before the run, shown by what the run would leave, not by a clock: it would write its --csv file and warn
+    of the 0.5 kg tip mass's large deflection on stderr (tests/test_cli.py) before printing anything."""
+    csv = tmp_path / "drop.csv"
+    proc = _shell(f"{PY} run hao_chen_2015 --engine fem --set beam.tip_mass=0.5 --csv {csv} > /dev/full")
     assert proc.returncode == 2, proc.stderr
     assert "/dev/full" in _one_line(proc.stderr)
-    assert time.monotonic() - start < 60
+    assert not csv.exists()
 
 
 @linux_only
@@ -279,19 +281,46 @@ def test_an_address_that_is_no_dask_scheduler_is_exit_2_within_seconds(mode):
     server = _FakeServer(mode)
     try:
         address = f"tcp://127.0.0.1:{server.port}"
-        start = time.monotonic()
+        # the timeout only keeps a hang from stalling the suite (10 x the bound); the bound itself is checked on
+        # its arguments by the next test, not on a clock
         proc = subprocess.run([sys.executable, "-m", "crossval", "sweep", "hao_chen_2015", *GRID, "--executor",
                                "dask", "--scheduler", address, "--no-progress"], capture_output=True, text=True,
                               timeout=120)
-        elapsed = time.monotonic() - start
     finally:
         server.close()
     assert proc.returncode == 2, proc.stderr
     line = _one_line(proc.stderr)
     assert f"--scheduler {address}: no dask scheduler reached" in line
     assert "EiB" not in line and "MemoryError" not in line and "allocate" not in line
-    bound = cluster.DASK_CONNECT_TIMEOUT_S + cluster.DASK_HANDSHAKE_MARGIN_S
-    assert elapsed < bound + 10, elapsed  # the handshake's bound plus the interpreter's and dask's start
+
+
+def test_the_dask_handshake_is_given_up_at_its_bound(monkeypatch):
+    """A Client that never returns (a peer that accepts and says nothing) is waited for DASK_CONNECT_TIMEOUT_S +
+    DASK_HANDSHAKE_MARGIN_S, dask itself is given DASK_CONNECT_TIMEOUT_S, and the refusal says no answer came:
+    checked on the join's and the Client's arguments (the join returns at once here), not on a clock."""
+    entered, release, asked, joins = threading.Event(), threading.Event(), {}, []
+
+    class Client:
+        def __init__(self, address, timeout=None):
+            asked.update(address=address, timeout=timeout)
+            entered.set()
+            release.wait(60)  # never answers while the deadline is decided
+            raise OSError("closed")
+
+    class Thread(threading.Thread):
+        def join(self, timeout=None):
+            joins.append(timeout)
+            entered.wait(60)  # the connection is under way: the deadline passes now
+
+    monkeypatch.setattr(cluster.threading, "Thread", Thread)
+    try:
+        refusal = rf"no dask scheduler reached \(no answer within {cluster.DASK_CONNECT_TIMEOUT_S} s\)"
+        with pytest.raises(io.CrossvalError, match=refusal):
+            cluster._connect_bounded(Client, "tcp://127.0.0.1:8786")
+    finally:
+        release.set()
+    assert joins == [cluster.DASK_CONNECT_TIMEOUT_S + cluster.DASK_HANDSHAKE_MARGIN_S]
+    assert asked == {"address": "tcp://127.0.0.1:8786", "timeout": cluster.DASK_CONNECT_TIMEOUT_S}
 
 
 # ---------------------------------------------------------------------------------------------- 5. SIGHUP
