@@ -189,7 +189,7 @@ def damping_loss(scenario, dt: float, motion: tuple | None = None) -> dict[str, 
     by the main body's motion (:func:`base_excitation`), each stepped exactly (first-order hold), with the beam's
     own damping, and with it plus ``beta = dt``; a channel's loss is one minus the ratio of its two peaks (the tip's
     relative displacement and acceleration, the root curvature for the stress)."""
-    from ..reference.fem import rayleigh_beta
+    from ..reference.common import rayleigh_beta
 
     t, a = base_excitation(scenario) if motion is None else motion
     h = float(t[1] - t[0])

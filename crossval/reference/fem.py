@@ -28,6 +28,7 @@ from scipy import linalg
 
 from ..errors import EngineFailure, SettingsError
 from .beam import assemble_beam, nodal_curvature, translation_vector
+from .common import rayleigh_beta
 
 
 @dataclass(frozen=True)
@@ -188,16 +189,6 @@ def cushion_solver(cushion) -> Callable[[float, float, float], tuple[float, floa
         return y, (k0 + e * y * y) * y
 
     return solve
-
-
-def rayleigh_beta(beam) -> float:
-    """``beta = 2 zeta / omega_1`` of stiffness-proportional damping, omega_1 the clamped beam's first circular
-    frequency with its tip mass (docs/physics.md)."""
-    if beam.damping_ratio == 0.0:
-        return 0.0
-    from .modes import analytic_frequencies
-
-    return 2.0 * beam.damping_ratio / (2.0 * np.pi * analytic_frequencies(beam, 1)[0])
 
 
 def cushion_force_solver(cushion, gain_y: float, gain_v: float):

@@ -156,6 +156,7 @@ from scipy import linalg
 
 from ..errors import EngineFailure
 from . import modes as modal
+from .common import rayleigh_beta
 
 #: Gauss points per element for the axial energy: 2 (reduced) cures membrane locking (see the docstring)
 AXIAL_GAUSS_POINTS = 2
@@ -677,14 +678,6 @@ class _Stepper:
         #: modal accelerations: pi_c + pi_g (resolved) - omega^2 zeta - 2 zeta omega zeta_dot, rows on p
         self.acc_load = cols(np.ones(m), slow)
         self.n_unresolved = int(fast.sum())
-
-
-def rayleigh_beta(beam) -> float:
-    """``beta = 2 zeta / omega_1`` of the beam's stiffness-proportional damping (docs/physics.md, as fem)."""
-    zeta = float(getattr(beam, "damping_ratio", 0.0))
-    if zeta == 0.0:
-        return 0.0
-    return 2.0 * zeta / (2.0 * math.pi * modal.analytic_frequencies(beam, 1)[0])
 
 
 def solve_fem_nl(scenario, n_elements: int, dt: float, keep_state: bool = False,

@@ -166,7 +166,7 @@ def solve_ifdm(scenario: Scenario, n_segments: int = DEFAULT_SEGMENTS, dt: float
     h = beam.length / n_segments
     mass_tau2 = mass / tau**2
     # stiffness-proportional beam damping beta K w_t (the beta EI w_xxxx,t term), backward difference at k+1
-    from .fem import rayleigh_beta
+    from .common import rayleigh_beta
 
     damping_tau = rayleigh_beta(beam) / tau
     factor = np.asfortranarray(cholesky_banded(

@@ -52,7 +52,7 @@ import numpy as np
 
 from ...errors import SettingsError
 from ...metrics import Tolerance
-from ...reference.fem import rayleigh_beta
+from ...reference.common import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor

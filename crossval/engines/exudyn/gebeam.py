@@ -140,7 +140,7 @@ def section_properties(scenario: Scenario, settings: dict) -> dict[str, float]:
     shear_modulus = beam.youngs_modulus / (2.0 * (1.0 + POISSON))
     shear = shear_coefficient() * shear_modulus * beam.area
     rotary = beam.density * beam.second_moment
-    from ...reference.fem import rayleigh_beta
+    from ...reference.common import rayleigh_beta
 
     beta = rayleigh_beta(beam)  # stiffness-proportional damping of every strain rate
     return {

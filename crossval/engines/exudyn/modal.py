@@ -273,7 +273,7 @@ def _build(scenario: Scenario, settings: dict) -> tuple[_Model, str]:
     system = exudyn.SystemContainer()
     mbs = system.AddSystem()
     with quiet():
-        from ...reference.fem import rayleigh_beta
+        from ...reference.common import rayleigh_beta
 
         added = cms.AddObjectFFRFreducedOrder(mbs, positionRef=[0.0, 0.0, 0.0],
                                               initialVelocity=[0.0, scenario.initial_velocity, 0.0],

@@ -98,7 +98,7 @@ from scipy import linalg
 from ...errors import SettingsError
 from ...io import atomic_write_text
 from ...metrics import Tolerance
-from ...reference.fem import rayleigh_beta
+from ...reference.common import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting
