@@ -13,6 +13,11 @@ import math
 
 import numpy as np
 
+#: the keys of :func:`modal_step`: the free response (``d0 d1`` / ``v0 v1``: displacement / velocity of the step's
+#: end per unit initial displacement and velocity) and the responses to a constant load and to a ramp load
+MODAL_STEP_KEYS = ("d0", "d1", "v0", "v1", "disp_const", "disp_ramp", "vel_const", "vel_ramp")
+
+
 def rayleigh_beta(beam) -> float:
     """``beta = 2 zeta / omega_1`` of the beam's stiffness-proportional damping ``C = beta K`` (docs/physics.md).
 
@@ -27,3 +32,65 @@ def rayleigh_beta(beam) -> float:
     from .modes import analytic_frequencies
 
     return float(2.0 * zeta / (2.0 * math.pi * analytic_frequencies(beam, 1)[0]))
+
+
+def modal_step(omega2, h, zeta=0.0) -> dict[str, np.ndarray]:
+    """Exact step ``h`` of ``eta'' + 2 zeta omega eta' + omega^2 eta = p(tau)`` with the load linear over the step,
+    ``p = p0 + (p1 - p0) tau / h`` (first-order hold): per mode, the coefficients of
+
+        eta_1  = d0 eta_0 + d1 eta'_0 + disp_const p0 + disp_ramp (p1 - p0)
+        eta'_1 = v0 eta_0 + v1 eta'_0 + vel_const p0  + vel_ramp (p1 - p0)
+
+    (keys :data:`MODAL_STEP_KEYS`). ``omega2``, ``h`` and ``zeta`` broadcast (e.g. modes along one axis, steps along
+    the other). Three exact forms:
+
+    - ``omega2 = 0``, the rigid mode (no stiffness, hence no stiffness-proportional damping): the polynomials
+      ``1, h, 0, 1, h^2 / 2, h^2 / 6, h, h / 2``;
+    - ``zeta = 0``: the closed form, ``c = cos(omega h)``, ``s = sin(omega h)``: ``d0 = v1 = c``, ``d1 = vel_const =
+      s / omega``, ``v0 = -omega s``, ``disp_const = (1 - c) / omega^2``, ``disp_ramp = (h - s / omega) / (omega^2
+      h)``, ``vel_ramp = (1 - c) / (omega^2 h)``, with ``1 - c`` as ``2 sin^2(omega h / 2)`` (no cancellation when
+      ``omega h`` is small);
+    - ``zeta > 0``: one 4x4 matrix exponential per mode (Van Loan: the state ``(x, x', load, ramp)``, the load
+      entering the acceleration, the ramp growing the load), in the scaled variables ``X = omega^2 x`` and ``tau =
+      t / h`` so that every entry is O(1) even for the stiff, heavily overdamped top modes of a fine mesh.
+    """
+    omega2, h, zeta = (np.asarray(a, dtype=float) for a in (omega2, h, zeta))
+    shape = np.broadcast_shapes(omega2.shape, h.shape, zeta.shape)
+    omega2, h, zeta = (np.broadcast_to(a, shape) for a in (omega2, h, zeta))
+    out = {key: np.empty(shape) for key in MODAL_STEP_KEYS}
+
+    def put(where, **values):
+        for key, value in values.items():
+            out[key][where] = value
+
+    rigid = omega2 == 0.0
+    hr = h[rigid]
+    put(rigid, d0=1.0, d1=hr, v0=0.0, v1=1.0, disp_const=hr * hr / 2, disp_ramp=hr * hr / 6, vel_const=hr,
+        vel_ramp=hr / 2)
+
+    free = ~rigid & (zeta == 0.0)
+    if free.any():
+        w, hf = np.sqrt(omega2[free]), h[free]
+        wh = w * hf
+        c, s = np.cos(wh), np.sin(wh)
+        one_minus_c = 2 * np.sin(wh / 2) ** 2  # 1 - cos without cancellation
+        put(free, d0=c, d1=s / w, v0=-w * s, v1=c, disp_const=one_minus_c / w**2,
+            disp_ramp=(hf - s / w) / (w**2 * hf), vel_const=s / w, vel_ramp=one_minus_c / (w**2 * hf))
+
+    damped = ~rigid & (zeta != 0.0)
+    if damped.any():
+        from scipy import linalg
+
+        w2, hd, z = omega2[damped], h[damped], zeta[damped]
+        big = np.sqrt(w2) * hd
+        block = np.zeros((w2.size, 4, 4))
+        block[:, 0, 1] = 1.0
+        block[:, 1, 0] = -big**2
+        block[:, 1, 1] = -2.0 * z * big
+        block[:, 1, 2] = big**2
+        block[:, 2, 3] = 1.0
+        e = linalg.expm(block)
+        put(damped, d0=e[:, 0, 0], d1=hd * e[:, 0, 1], v0=e[:, 1, 0] / hd, v1=e[:, 1, 1],
+            disp_const=e[:, 0, 2] / w2, disp_ramp=e[:, 0, 3] / w2,
+            vel_const=e[:, 1, 2] / (w2 * hd), vel_ramp=e[:, 1, 3] / (w2 * hd))
+    return out

@@ -28,7 +28,7 @@ from scipy import linalg
 
 from ..errors import EngineFailure, SettingsError
 from .beam import assemble_beam, nodal_curvature, translation_vector
-from .common import rayleigh_beta
+from .common import modal_step, rayleigh_beta
 
 
 @dataclass(frozen=True)
@@ -384,26 +384,6 @@ class _Stepper:
         return float(self.force @ self.y1_row)
 
 
-def _damped_mode_responses(omega2: np.ndarray, zeta: np.ndarray, h: float):
-    """Per mode, the exact step of ``eta'' + 2 zeta omega eta' + omega^2 eta = p(tau)`` with ``p`` linear over the
-    step: free response (rows of the 2x2 transition) and the responses to a constant and a ramp load, from one
-    matrix exponential per mode (Van Loan: [[A, B, 0], [0, 0, 1/h], [0, 0, 0]] carries the load and its ramp)."""
-    n = omega2.size
-    free_d0, free_d1, free_v0, free_v1 = (np.empty(n) for _ in range(4))
-    d_const, d_ramp, v_const, v_ramp = (np.empty(n) for _ in range(4))
-    for i, (w2, z) in enumerate(zip(omega2, zeta)):
-        w = np.sqrt(max(w2, 0.0))
-        block = np.zeros((4, 4))
-        block[:2, :2] = [[0.0, 1.0], [-w2, -2.0 * z * w]]
-        block[1, 2] = 1.0  # the load enters the acceleration
-        block[2, 3] = 1.0 / h  # the load grows by (p1 - p0) / h per unit time: ramp amplitude in state 3
-        e = linalg.expm(block * h)
-        free_d0[i], free_d1[i], free_v0[i], free_v1[i] = e[0, 0], e[0, 1], e[1, 0], e[1, 1]
-        d_const[i], v_const[i] = e[0, 2], e[1, 2]
-        d_ramp[i], v_ramp[i] = e[0, 3], e[1, 3]
-    return (free_d0, free_d1), (free_v0, free_v1), d_const, d_ramp, v_const, v_ramp
-
-
 def _modal_stepper(system: CoupledSystem, h: float, gravity: float, beta: float = 0.0) -> _Stepper:
     """Exact step of the linear modes with a linearly interpolated cushion force (first-order hold).
 
@@ -413,20 +393,11 @@ def _modal_stepper(system: CoupledSystem, h: float, gravity: float, beta: float 
     n = system.mass.shape[0]
     omega2, vecs, inv_vecs, force_dir, unit_gravity = _modal_decomposition(system)
     gravity_load = gravity * unit_gravity
-    if beta > 0.0:
-        zeta = np.concatenate([[0.0], 0.5 * beta * np.sqrt(omega2[1:])])  # C = beta K: zeta_i = beta omega_i / 2
-        (disp_free, vel_free, disp_const, disp_ramp, vel_const, vel_ramp) = _damped_mode_responses(omega2, zeta, h)
-    else:
-        zeta = np.zeros(n)
-        w = np.sqrt(omega2[1:])
-        c, s = np.cos(w * h), np.sin(w * h)
-        # free response and the responses to a constant (p0) and a ramp (p1 - p0) load over the step
-        disp_free = np.concatenate([[1.0], c]), np.concatenate([[h], s / w])
-        vel_free = np.concatenate([[0.0], -w * s]), np.concatenate([[1.0], c])
-        disp_const = np.concatenate([[h * h / 2], (1 - c) / w**2])
-        disp_ramp = np.concatenate([[h * h / 6], (h - s / w) / (w**2 * h)])
-        vel_const = np.concatenate([[h], s / w])
-        vel_ramp = np.concatenate([[h / 2], (1 - c) / (w**2 * h)])
+    # C = beta K: zeta_i = beta omega_i / 2 (the rigid mode, omega = 0, undamped)
+    zeta = 0.5 * beta * np.sqrt(omega2) if beta > 0.0 else np.zeros(n)
+    r = modal_step(omega2, h, zeta)
+    disp_free, vel_free = (r["d0"], r["d1"]), (r["v0"], r["v1"])
+    disp_const, disp_ramp, vel_const, vel_ramp = r["disp_const"], r["disp_ramp"], r["vel_const"], r["vel_ramp"]
     transition = np.block([[np.diag(disp_free[0]), np.diag(disp_free[1])],
                            [np.diag(vel_free[0]), np.diag(vel_free[1])]])
     # load p(tau) = p0 + (p1 - p0) tau / h with p = -F force_dir + gravity_load
@@ -610,19 +581,9 @@ def _modes(scenario, n_elements: int) -> _Modes:
 
 
 def _mode_steps(omega2: np.ndarray, h: np.ndarray) -> dict[str, np.ndarray]:
-    """Per mode (columns) and step (rows of ``h``): the exact undamped responses of ``_modal_stepper``."""
-    hh = np.asarray(h, float).reshape(-1, 1)
-    w = np.sqrt(omega2[1:])[None, :]
-    c, s = np.cos(w * hh), np.sin(w * hh)
-    one, zero = np.ones_like(hh), np.zeros_like(hh)
-    return {
-        "d0": np.hstack([one, c]), "d1": np.hstack([hh, s / w]), "v0": np.hstack([zero, -w * s]),
-        "v1": np.hstack([one, c]),
-        "disp_const": np.hstack([hh * hh / 2, (1 - c) / w**2]),
-        "disp_ramp": np.hstack([hh * hh / 6, (hh - s / w) / (w**2 * hh)]),
-        "vel_const": np.hstack([hh, s / w]),
-        "vel_ramp": np.hstack([hh / 2, (1 - c) / (w**2 * hh)]),
-    }
+    """Per mode (columns) and step (rows of ``h``): the exact undamped responses of ``_modal_stepper``
+    (:func:`crossval.reference.common.modal_step`)."""
+    return modal_step(omega2[None, :], np.asarray(h, float).reshape(-1, 1))
 
 
 @dataclass

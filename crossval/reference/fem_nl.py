@@ -156,7 +156,7 @@ from scipy import linalg
 
 from ..errors import EngineFailure
 from . import modes as modal
-from .common import rayleigh_beta
+from .common import modal_step, rayleigh_beta
 
 #: Gauss points per element for the axial energy: 2 (reduced) cures membrane locking (see the docstring)
 AXIAL_GAUSS_POINTS = 2
@@ -589,25 +589,6 @@ def drop_model(scenario, n_elements: int) -> DropModel:
     return DropModel(rod, mass, stiffness, mass_full, rigid)
 
 
-def _damped_responses(omega2: np.ndarray, zeta: np.ndarray, h: float) -> dict[str, np.ndarray]:
-    """Exact step of ``x'' + 2 zeta omega x' + omega^2 x = p0 + (p1 - p0) tau / h`` per mode (omega > 0).
-
-    One 4x4 matrix exponential per mode (Van Loan) in scaled variables ``X = omega^2 x`` and ``tau = t / h``,
-    so every entry is O(1) even for the stiff, heavily overdamped top modes.
-    """
-    big = np.sqrt(omega2) * h
-    block = np.zeros((omega2.size, 4, 4))
-    block[:, 0, 1] = 1.0
-    block[:, 1, 0] = -big**2
-    block[:, 1, 1] = -2.0 * zeta * big
-    block[:, 1, 2] = big**2
-    block[:, 2, 3] = 1.0
-    e = linalg.expm(block)
-    return {"c": e[:, 0, 0], "sw": h * e[:, 0, 1], "ws": e[:, 1, 0] / h, "cv": e[:, 1, 1],
-            "d_const": e[:, 0, 2] / omega2, "d_ramp": e[:, 0, 3] / omega2,
-            "v_const": e[:, 1, 2] / (omega2 * h), "v_ramp": e[:, 1, 3] / (omega2 * h)}
-
-
 class _Stepper:
     """One step of ``M q'' + beta K0 q' + K0 q = p`` as matrices: exact modes, load linear over the step.
 
@@ -633,20 +614,10 @@ class _Stepper:
         w = np.sqrt(omega2[1:])
         cat = lambda rigid, modes: np.concatenate([[rigid], modes])
         damp_rate = cat(0.0, beta * w**2)  # 2 zeta omega with zeta = beta omega / 2
-        if beta:
-            r = _damped_responses(omega2[1:], 0.5 * beta * w, h)
-            cos_x, sin_w, w_sin, cos_v = cat(1.0, r["c"]), cat(h, r["sw"]), cat(0.0, r["ws"]), cat(1.0, r["cv"])
-            d_const, d_ramp = cat(h * h / 2, r["d_const"]), cat(h * h / 6, r["d_ramp"])
-            v_const, v_ramp = cat(h, r["v_const"]), cat(h / 2, r["v_ramp"])
-        else:  # closed form (fem's)
-            wh = w * h
-            c, s = np.cos(wh), np.sin(wh)
-            one_minus_c = 2 * np.sin(wh / 2) ** 2  # 1 - cos without cancellation
-            # free response, and responses to a constant load p0 and to the ramp (p1 - p0) tau / h
-            cos_x, sin_w, w_sin = cat(1.0, c), cat(h, s / w), cat(0.0, -w * s)
-            cos_v = cos_x
-            d_const, d_ramp = cat(h * h / 2, one_minus_c / w**2), cat(h * h / 6, (h - s / w) / (w**2 * h))
-            v_const, v_ramp = cat(h, s / w), cat(h / 2, one_minus_c / (w**2 * h))
+        # exact modes (the rigid one, omega = 0, included): zeta_i = beta omega_i / 2
+        r = modal_step(omega2, h, 0.5 * beta * np.sqrt(omega2))
+        cos_x, sin_w, w_sin, cos_v = r["d0"], r["d1"], r["v0"], r["v1"]
+        d_const, d_ramp, v_const, v_ramp = r["disp_const"], r["disp_ramp"], r["vel_const"], r["vel_ramp"]
         d0, d1, v0, v1 = d_const - d_ramp, d_ramp, v_const - v_ramp, v_ramp
         fast = np.sqrt(omega2) * h > resolved_phase
         slow = (~fast).astype(float)
