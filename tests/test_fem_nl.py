@@ -11,7 +11,7 @@ from scipy.special import ellipe, ellipeinc, ellipk, ellipkinc
 
 from crossval import scenario
 from crossval.errors import EngineFailure
-from crossval.reference import fem_nl
+from crossval.reference import common, fem_nl
 from crossval.reference.beam import assemble_beam
 from crossval.reference.fem import solve_fem
 from crossval.reference.modes import analytic_frequencies, duffing_amplitude, main_body_frequencies
@@ -140,7 +140,7 @@ def test_kelvin_voigt_damping_acts_on_the_material_strain_rates():
     step = 1e-7
     eps_t, kappa_t = ((a - b) / (2 * step) for a, b in zip(rod.strains(u + step * v), rod.strains(u - step * v)))
     wa = rod.axial_weights  # per element: the tip element has its own rule
-    xb, wb = fem_nl._gauss(fem_nl.BENDING_GAUSS_POINTS)
+    xb, wb = common.gauss_points(fem_nl.BENDING_GAUSS_POINTS)
 
     def phi(x):
         eps, kappa = rod.strains(x)
@@ -229,7 +229,7 @@ def test_static_mesh_convergence_is_fourth_order(axial, load, band):
         finest = runs[-1]
         assert abs(finest["root_stretch"] - ref["root_stretch"]) < 1e-4
         assert ref["root_stretch"] > 1.09  # the stretch the old clamp forbade
-        _, d1, d2 = fem_nl._hermite(np.array([0.0]), 1.0 / meshes[-1])
+        _, d1, d2 = common.hermite(np.array([0.0]), 1.0 / meshes[-1])
         nodes = finest["u"][:8].reshape(4, 2)  # first element: r_0, r'_0, r_1, r'_1 (displacements)
         slope, second = d1[0] @ nodes + [1.0, 0.0], d2[0] @ nodes
         stretch = math.hypot(*slope)

@@ -94,3 +94,27 @@ def modal_step(omega2, h, zeta=0.0) -> dict[str, np.ndarray]:
             disp_const=e[:, 0, 2] / w2, disp_ramp=e[:, 0, 3] / w2,
             vel_const=e[:, 1, 2] / (w2 * hd), vel_ramp=e[:, 1, 3] / (w2 * hd))
     return out
+
+
+def gauss_points(count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre points and weights on [0, 1]: ``count`` points integrate polynomials of degree ``2 count - 1``
+    exactly (4 points: the degree-6 products of two cubic Hermite shape functions)."""
+    x, w = np.polynomial.legendre.leggauss(count)
+    return (x + 1.0) / 2.0, w / 2.0
+
+
+def hermite(xi, l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cubic Hermite shape functions of a beam element of length ``l`` and their first and second arc-length
+    derivatives at the element coordinates ``xi`` in [0, 1] (``s = xi l``), each of shape ``xi.shape + (4,)``.
+
+    Columns multiply the nodal values ``w_a, w'_a, w_b, w'_b`` (a displacement and its slope at each end): the
+    cubic interpolant ``w(xi)`` that matches them, as the Euler-Bernoulli elements' ``H = [1 - 3 xi^2 + 2 xi^3,
+    l (xi - 2 xi^2 + xi^3), 3 xi^2 - 2 xi^3, l (xi^3 - xi^2)]``; the curvature is the second derivative ``w''``.
+    """
+    xi = np.asarray(xi, dtype=float)
+    h = np.stack([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
+                  l * (-xi**2 + xi**3)], axis=-1)
+    d1 = np.stack([-6 * xi + 6 * xi**2, l * (1 - 4 * xi + 3 * xi**2), 6 * xi - 6 * xi**2,
+                   l * (-2 * xi + 3 * xi**2)], axis=-1) / l
+    d2 = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (-2 + 6 * xi)], axis=-1) / l**2
+    return h, d1, d2

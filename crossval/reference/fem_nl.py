@@ -156,7 +156,7 @@ from scipy import linalg
 
 from ..errors import EngineFailure
 from . import modes as modal
-from .common import modal_step, rayleigh_beta
+from .common import gauss_points, hermite, modal_step, rayleigh_beta
 
 #: Gauss points per element for the axial energy: 2 (reduced) cures membrane locking (see the docstring)
 AXIAL_GAUSS_POINTS = 2
@@ -197,25 +197,6 @@ _ROOT_STRETCH = 2  #: index of x'(0)
 _ROOT_SLOPE_Y = 3  #: index of y'(0): its reaction is the root moment
 
 
-def _gauss(count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Legendre points and weights on [0, 1]."""
-    x, w = np.polynomial.legendre.leggauss(count)
-    return (x + 1.0) / 2.0, w / 2.0
-
-
-def _hermite(xi: np.ndarray, l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cubic Hermite shape functions and their first and second arc-length derivatives at ``xi``, each (G, 4).
-
-    Columns multiply the nodal vectors ``r_a, r'_a, r_b, r'_b`` of an element of length ``l``.
-    """
-    h = np.stack([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
-                  l * (-xi**2 + xi**3)], axis=-1)
-    d1 = np.stack([-6 * xi + 6 * xi**2, l * (1 - 4 * xi + 3 * xi**2), 6 * xi - 6 * xi**2,
-                   l * (-2 * xi + 3 * xi**2)], axis=-1) / l
-    d2 = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (-2 + 6 * xi)], axis=-1) / l**2
-    return h, d1, d2
-
-
 class Rod:
     """Planar extensible Kirchhoff rod of cubic ANCF elements (Hermite position field), clamped-free.
 
@@ -234,16 +215,16 @@ class Rod:
         self.ei, self.ea = float(bending_stiffness), float(axial_stiffness)
         # axial points: the union of the interior elements' rule and the tip element's, each element weighting
         # only its own (a zero weight elsewhere keeps one vectorised path)
-        xa, wa = _gauss(axial_points)
+        xa, wa = gauss_points(axial_points)
         weights = np.tile(wa, (self.n, 1))
         if tip_axial_points != axial_points:
-            xt, wt = _gauss(tip_axial_points)
+            xt, wt = gauss_points(tip_axial_points)
             xa = np.r_[xa, xt]
             weights = np.hstack([weights, np.zeros((self.n, xt.size))])
             weights[-1] = np.r_[np.zeros(wa.size), wt]
-        xb, wb = _gauss(bending_points)
-        _, a1, _ = _hermite(xa, self.l)
-        _, b1, b2 = _hermite(xb, self.l)
+        xb, wb = gauss_points(bending_points)
+        _, a1, _ = hermite(xa, self.l)
+        _, b1, b2 = hermite(xb, self.l)
         self._a1, self._b1, self._b2 = a1, b1, b2
         self._na, self._nb = xa.size, bending_points
         #: axial quadrature weights per element and point on [0, 1], (n, points); the axial points are ``axial_xi``
@@ -454,8 +435,8 @@ class Rod:
 
     def mass(self, mass_per_length: float, tip_mass: float = 0.0) -> np.ndarray:
         """Consistent mass ``rho A int S^T S ds`` (constant), tip point mass on the last node's x and y."""
-        xi, w = _gauss(4)  # h_i h_j has degree 6: exact
-        h, _, _ = _hermite(xi, self.l)
+        xi, w = gauss_points(4)  # h_i h_j has degree 6: exact
+        h, _, _ = hermite(xi, self.l)
         m_el = mass_per_length * self.l * np.einsum("g,gi,gj->ij", w, h, h)
         mass = self._assemble_matrix(np.broadcast_to(np.kron(m_el, np.eye(2)), (self.n, 8, 8)))
         mass[-4, -4] += tip_mass

@@ -166,17 +166,15 @@ def timoshenko_estimate(beam, count: int = 3, n_elements: int = 400) -> np.ndarr
     from scipy import linalg
 
     from ...reference.beam import assemble_beam
+    from ...reference.common import gauss_points, hermite
 
     mass, stiffness = assemble_beam(beam.bending_stiffness, beam.mass_per_length, beam.length, n_elements,
                                     beam.tip_mass)
     _, vectors = linalg.eigh(stiffness[2:, 2:], mass[2:, 2:])
     l = beam.length / n_elements
     shear = shear_coefficient() * beam.youngs_modulus / (2.0 * (1.0 + POISSON)) * beam.area
-    xi, weight = np.polynomial.legendre.leggauss(4)
-    xi, weight = (xi + 1.0) / 2.0, weight / 2.0
-    d1 = np.stack([-6 * xi + 6 * xi**2, l * (1 - 4 * xi + 3 * xi**2), 6 * xi - 6 * xi**2,
-                   l * (-2 * xi + 3 * xi**2)], axis=-1) / l  # Hermite first derivatives at the Gauss points
-    d2 = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (-2 + 6 * xi)], axis=-1) / l**2
+    xi, weight = gauss_points(4)
+    _, d1, d2 = hermite(xi, l)  # Hermite first and second derivatives at the Gauss points
     d3 = np.array([12.0, 6 * l, -12.0, 6 * l]) / l**3  # constant per element
     out = np.zeros((count, 2))
     for k in range(count):

@@ -74,6 +74,7 @@ from scipy import linalg
 from ...errors import SettingsError
 from ...metrics import Tolerance
 from ...reference.beam import assemble_beam, translation_vector
+from ...reference.common import gauss_points, hermite
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
@@ -144,15 +145,13 @@ def _mass_points(scenario: Scenario, fe_elements: int, shapes: np.ndarray):
     Gauss weight, and the tip carrying the tip mass; the modes interpolated there by the Hermite functions."""
     beam = scenario.beam
     l = beam.length / fe_elements
-    xi, weight = np.polynomial.legendre.leggauss(GAUSS_POINTS)
-    xi, weight = (xi + 1.0) / 2.0, weight / 2.0
-    hermite = np.stack([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
-                        l * (-xi**2 + xi**3)], axis=-1)
+    xi, weight = gauss_points(GAUSS_POINTS)
+    shape_functions, _, _ = hermite(xi, l)
     points, masses, values = [0.0], [0.0], [np.zeros(shapes.shape[1])]
     for e in range(fe_elements):
         points += list((e + xi) * l)
         masses += list(beam.mass_per_length * l * weight)
-        values += list(hermite @ shapes[2 * e:2 * e + 4])
+        values += list(shape_functions @ shapes[2 * e:2 * e + 4])
     points.append(beam.length)
     masses.append(beam.tip_mass)
     values.append(shapes[-2])
