@@ -284,9 +284,9 @@ class Excitation:
 
     def acceleration(self, t):
         """``y1_tt(t)`` of the pulse [m/s^2], downward positive (negative while it decelerates the body)."""
-        t = np.asarray(t, dtype=float)
-        inside = (t >= 0.0) & (t <= self.duration)
-        return np.where(inside, -self.peak * np.sin(np.pi * np.clip(t, 0.0, self.duration) / self.duration), 0.0)
+        from .reference.common import half_sine  # the one half-sine (a leaf module: numpy and math only)
+
+        return -half_sine(np.asarray(t, dtype=float), self.peak, self.duration)
 
     def velocity(self, t):
         """``y1_t(t)`` [m/s]: ``dv`` at t = 0, falling to 0 at the pulse's end."""

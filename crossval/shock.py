@@ -407,12 +407,9 @@ class HalfSinePulse:
 
     def __call__(self, t):
         """Acceleration at the times ``t`` (scalar or array); zero outside ``[start, end]``."""
-        t = np.asarray(t, dtype=float)
-        phase = (t - self.start) / self.duration
-        inside = (phase >= 0.0) & (phase <= 1.0)
-        # sin(pi min(p, 1 - p)): symmetric, and exactly zero at both ends (sin(pi) is 1.2e-16)
-        phase = np.clip(phase, 0.0, 1.0)
-        out = np.where(inside, self.peak * np.sin(np.pi * np.minimum(phase, 1.0 - phase)), 0.0)
+        from .reference.common import half_sine  # exact_ends: symmetric, and exactly zero at both ends
+
+        out = half_sine(t, self.peak, self.duration, self.start, exact_ends=True)
         return float(out) if out.ndim == 0 else out
 
 

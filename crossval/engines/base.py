@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError
 from ..metrics import Tolerance
+from ..reference.common import half_sine
 from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory
 from ..scenario import Scenario
@@ -56,7 +57,7 @@ def pulse_push(scenario: Scenario):
     duration = excitation.duration
 
     def push(t: float) -> float:
-        return amplitude * math.sin(math.pi * t / duration) if 0.0 <= t <= duration else 0.0
+        return half_sine(float(t), amplitude, duration)
 
     push.amplitude = amplitude
     return push

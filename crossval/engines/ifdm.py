@@ -153,7 +153,7 @@ def base_excitation(scenario) -> tuple:
     if pulse.prescribed:
         count = max(2, math.ceil(horizon / min(fine, pulse.duration / 200.0)))
         t = np.linspace(0.0, horizon, count + 1)
-        return t, np.where(t <= pulse.duration, -pulse.peak * np.sin(np.pi * t / pulse.duration), 0.0)
+        return t, pulse.acceleration(t)
     beam, cushion = scenario.beam, scenario.cushion
     if not cushion.is_cubic:  # the estimate must not fail: the run itself refuses a curve's end
         cushion = dataclasses.replace(cushion, extrapolate="linear")
