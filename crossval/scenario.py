@@ -284,7 +284,7 @@ class Excitation:
 
     def acceleration(self, t):
         """``y1_tt(t)`` of the pulse [m/s^2], downward positive (negative while it decelerates the body)."""
-        from .reference.common import half_sine  # the one half-sine (a leaf module: numpy and math only)
+        from .shock import half_sine  # the one half-sine
 
         return -half_sine(np.asarray(t, dtype=float), self.peak, self.duration)
 

@@ -77,12 +77,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate, linalg, signal
 
 __all__ = [
     "DEFAULT_Q", "DEFAULT_POINTS_PER_CYCLE", "srs_frequencies", "ShockResponseSpectrum", "srs",
     "srs_error_bound", "HalfSineSpectrum", "half_sine_srs_undamped", "HalfSinePulse", "half_sine_pulse",
-    "DecelerationPulse", "equivalent_half_sine",
+    "DecelerationPulse", "equivalent_half_sine", "half_sine",
 ]
 
 DEFAULT_Q = 10.0  #: amplification at resonance, 5 % damping: the usual SRS damping
@@ -227,6 +226,8 @@ def srs(time, acceleration, frequencies=None, q: float = DEFAULT_Q, *,
         Malformed times or values, non-positive frequencies, ``q <= 0.5``, or non-uniform sampling with
         ``resample=False``.
     """
+    from scipy import signal
+
     t = _times(time, minimum=2)
     a = _values(acceleration, t.size)
     freqs = srs_frequencies() if frequencies is None else np.atleast_1d(np.asarray(frequencies, dtype=float))
@@ -287,6 +288,8 @@ def _pseudo_velocity_coefficients(f: float, zeta: float, dt: float) -> tuple[np.
     + det(Phi) z^-2)`` (``g0 = G_a - G_b``, ``g1 = G_b``), free of the cancellation that a generic
     state-space to transfer-function conversion suffers when ``omega dt`` is small.
     """
+    from scipy import linalg
+
     omega = 2.0 * math.pi * f
     augmented = np.zeros((4, 4))
     augmented[0, 1] = dt
@@ -384,6 +387,35 @@ def half_sine_srs_undamped(frequencies, peak: float, duration: float) -> HalfSin
 
 # --------------------------------------------------------------------------------------------- pulses
 
+def half_sine(t, peak: float, duration: float, start: float = 0.0, *, exact_ends: bool = False):
+    """The half-sine pulse ``peak sin(pi (t - start) / duration)`` on ``[start, start + duration]``, 0 outside: a
+    shock machine's acceleration (velocity change ``2 peak duration / pi``).
+
+    Two evaluations of the same function, each kept because results rest on it:
+
+    - default, the phase ``pi (t - start) / duration`` as written: the scenario's prescribed pulse that every
+      engine is driven by (its stored baselines were run on it; the symmetric form moves Exudyn's pulse runs past
+      their noise bands). ``sin(pi)`` leaves 1.2e-16 of the peak at the end;
+    - ``exact_ends``: ``sin(pi min(p, 1 - p))`` of the phase ``p = (t - start) / duration``, symmetric about the
+      middle and exactly 0 at both ends, for a pulse that is sampled and then read back
+      (:class:`crossval.shock.HalfSinePulse`: the equivalent half-sine of a sampled pulse ends on its last sample).
+
+    A Python number ``t`` (the simulators' per-step callbacks) gives a float by ``math``, anything else an array
+    (0-d for a 0-d array).
+    """
+    if exact_ends:
+        t = np.asarray(t, dtype=float)
+        phase = (t - start) / duration
+        inside = (phase >= 0.0) & (phase <= 1.0)
+        phase = np.clip(phase, 0.0, 1.0)
+        return np.where(inside, peak * np.sin(np.pi * np.minimum(phase, 1.0 - phase)), 0.0)
+    if isinstance(t, (int, float)):
+        return peak * math.sin(math.pi * (t - start) / duration) if 0.0 <= t - start <= duration else 0.0
+    t = np.asarray(t, dtype=float)
+    inside = (t - start >= 0.0) & (t - start <= duration)
+    return np.where(inside, peak * np.sin(np.pi * np.clip(t - start, 0.0, duration) / duration), 0.0)
+
+
 @dataclass(frozen=True)
 class HalfSinePulse:
     """Half-sine acceleration pulse ``peak sin(pi (t - start) / duration)`` on ``[start, start + duration]``.
@@ -407,8 +439,6 @@ class HalfSinePulse:
 
     def __call__(self, t):
         """Acceleration at the times ``t`` (scalar or array); zero outside ``[start, end]``."""
-        from .reference.common import half_sine  # exact_ends: symmetric, and exactly zero at both ends
-
         out = half_sine(t, self.peak, self.duration, self.start, exact_ends=True)
         return float(out) if out.ndim == 0 else out
 
@@ -527,6 +557,8 @@ def equivalent_half_sine(time, acceleration, *, sign: int = -1, threshold: float
         times.append([end])
         values.append([np.interp(end, t[last:last + 2], a[last:last + 2])])
     pt, pa = np.concatenate(times), np.concatenate(values)
+    from scipy import integrate
+
     dv = float(integrate.trapezoid(pa, pt))
     k = first + int(np.argmax(np.abs(a[first:last + 1])))
     peak, duration = float(a[k]), float(end - start)

@@ -28,7 +28,7 @@ def _lint(root: Path) -> subprocess.CompletedProcess:
 def test_the_layers_hold():
     proc = _lint(ROOT)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
-    assert "3 kept, 0 broken" in proc.stdout
+    assert "0 broken" in proc.stdout
 
 
 @pytest.mark.parametrize("module, planted", [

@@ -14,6 +14,7 @@ import pytest
 from scipy import integrate, linalg
 
 from crossval.reference import common
+from crossval.shock import half_sine
 
 # ------------------------------------------------------------------------------------------------ Hermite shapes
 
@@ -56,7 +57,7 @@ def test_gauss_points_integrate_degree_2n_minus_1_exactly(count):
 
 def test_half_sine_values_and_velocity_change():
     peak, duration, start = -300.0, 0.004, 0.01
-    pulse = lambda t: common.half_sine(t, peak, duration, start)
+    pulse = lambda t: half_sine(t, peak, duration, start)
     assert pulse(start + duration / 2) == peak
     # the ends: sin(0) = 0, and sin of pi (t - start) / T rounded, ~1e-16 of the peak (the phase is the engines')
     assert pulse(start) == 0.0 and abs(pulse(start + duration)) <= 4e-16 * abs(peak)
@@ -67,11 +68,11 @@ def test_half_sine_values_and_velocity_change():
     np.testing.assert_allclose(values, values[::-1], rtol=0.0, atol=1e-14 * abs(peak))  # symmetric, to round-off
     # the scalar path (math, for the simulators' callbacks) and the array path agree to an ulp of sin
     np.testing.assert_allclose([pulse(float(x)) for x in t], values, rtol=2.3e-16, atol=0.0)
-    ends = common.half_sine(np.array([start, start + duration]), peak, duration, start, exact_ends=True)
+    ends = half_sine(np.array([start, start + duration]), peak, duration, start, exact_ends=True)
     assert np.array_equal(ends, [0.0, 0.0])  # exactly, the symmetric form
-    symmetric = common.half_sine(t, peak, duration, start, exact_ends=True)
+    symmetric = half_sine(t, peak, duration, start, exact_ends=True)
     phase = np.arange(129) / 128.0  # dyadic phases: 1 - p is exact, so the values are bit-symmetric
-    exact = common.half_sine(phase, 1.0, 1.0, exact_ends=True)
+    exact = half_sine(phase, 1.0, 1.0, exact_ends=True)
     np.testing.assert_array_equal(exact, exact[::-1])
     np.testing.assert_allclose(symmetric, values, rtol=0.0, atol=1e-14 * abs(peak))  # the same function
     dv, _ = integrate.quad(pulse, start, start + duration, epsabs=0.0, epsrel=1e-13)

@@ -27,10 +27,10 @@ import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError
 from ..metrics import Tolerance
-from ..reference.common import half_sine
 from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory
 from ..scenario import Scenario
+from ..shock import half_sine
 
 KINEMATICS = ("linear", "large-rotation")
 

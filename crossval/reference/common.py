@@ -1,10 +1,9 @@
 """Numerics shared by the references and the engines, each written once: the beam's Rayleigh damping, the exact
 step of a damped modal oscillator under a load linear over the step, the cubic Hermite beam shape functions (and
-the Gauss rule their products are integrated with), and the half-sine pulse.
+the Gauss rule their products are integrated with). The half-sine pulse is the signals' (``crossval.shock.half_sine``).
 
-A leaf module: it imports nothing of crossval at import time (``rayleigh_beta`` reads the beam's first frequency
-from :mod:`crossval.reference.modes` when called), and scipy only for a damped step, so the scenario and the shock
-module can use the pulse without loading the solvers.
+It imports nothing of crossval at import time (``rayleigh_beta`` reads the beam's first frequency from
+:mod:`crossval.reference.modes` when called), and scipy only for a damped step.
 """
 
 from __future__ import annotations
@@ -118,32 +117,3 @@ def hermite(xi, l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                    l * (-2 * xi + 3 * xi**2)], axis=-1) / l
     d2 = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (-2 + 6 * xi)], axis=-1) / l**2
     return h, d1, d2
-
-
-def half_sine(t, peak: float, duration: float, start: float = 0.0, *, exact_ends: bool = False):
-    """The half-sine pulse ``peak sin(pi (t - start) / duration)`` on ``[start, start + duration]``, 0 outside: a
-    shock machine's acceleration (velocity change ``2 peak duration / pi``).
-
-    Two evaluations of the same function, each kept because results rest on it:
-
-    - default, the phase ``pi (t - start) / duration`` as written: the scenario's prescribed pulse that every
-      engine is driven by (its stored baselines were run on it; the symmetric form moves Exudyn's pulse runs past
-      their noise bands). ``sin(pi)`` leaves 1.2e-16 of the peak at the end;
-    - ``exact_ends``: ``sin(pi min(p, 1 - p))`` of the phase ``p = (t - start) / duration``, symmetric about the
-      middle and exactly 0 at both ends, for a pulse that is sampled and then read back
-      (:class:`crossval.shock.HalfSinePulse`: the equivalent half-sine of a sampled pulse ends on its last sample).
-
-    A Python number ``t`` (the simulators' per-step callbacks) gives a float by ``math``, anything else an array
-    (0-d for a 0-d array).
-    """
-    if exact_ends:
-        t = np.asarray(t, dtype=float)
-        phase = (t - start) / duration
-        inside = (phase >= 0.0) & (phase <= 1.0)
-        phase = np.clip(phase, 0.0, 1.0)
-        return np.where(inside, peak * np.sin(np.pi * np.minimum(phase, 1.0 - phase)), 0.0)
-    if isinstance(t, (int, float)):
-        return peak * math.sin(math.pi * (t - start) / duration) if 0.0 <= t - start <= duration else 0.0
-    t = np.asarray(t, dtype=float)
-    inside = (t - start >= 0.0) & (t - start <= duration)
-    return np.where(inside, peak * np.sin(np.pi * np.clip(t - start, 0.0, duration) / duration), 0.0)
