@@ -1,13 +1,16 @@
-"""Command line: ``python -m crossval {list,run,modes,compare,all,bench,converge,sweep,scales}``.
+"""Command line: ``python -m crossval {list,run,modes,compare,all,bench,reliability,sweep,srs,dbc,baseline,converge,
+scales}``.
 
-Results go to stdout, progress and warnings to stderr; bad input is one line on stderr and exit 2.
+Results go to stdout (text, or with ``--json`` one JSON document with the header of ``crossval.output``),
+progress and warnings to stderr. Exit codes, the same for every command: 2 for a usage error or bad input (one
+line on stderr), 1 for a failed verdict, a failed or unavailable engine or an output that could not be written,
+0 otherwise; 130 when interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import errno
-import json
 import math
 import os
 import signal
@@ -21,7 +24,7 @@ default_to_one_blas_thread()  # before numpy loads; a user's own setting wins (m
 
 from pathlib import Path  # noqa: E402
 
-from . import engines, scenario as scenario_mod  # noqa: E402
+from . import __version__, engines, output, scenario as scenario_mod  # noqa: E402
 from .errors import CrossvalError  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
@@ -32,6 +35,37 @@ from .runtime import log  # noqa: E402
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, no usage dump
         self.exit(2, f"error: {message} (see '{self.prog} --help')\n")
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default, where it has one worth saying (not None, not a switch's False)
+    and the help does not already say it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text or action.nargs == 0:
+            return text
+        return super()._get_help_string(action)
+
+
+def _global_options(parser, after: bool = False) -> None:
+    """The options every command takes, before the command's name or (``after``) after it."""
+    suffix = "_after" if after else ""
+    parser.add_argument("--models", action="append", metavar="DIR", dest="models" + suffix,
+                        help="also look for scenarios here (searched first; repeatable)")
+    parser.add_argument("--max-steps", type=float, default=None, metavar="N", dest="max_steps" + suffix,
+                        help="refuse a run of more time steps than this (default 2e7)")
+    parser.add_argument("--max-memory", type=float, default=None, metavar="GIB", dest="max_memory" + suffix,
+                        help="refuse a run that would need more memory than this [GiB] (default 4)")
+
+
+def _merge_global_options(args) -> None:
+    """``--models`` given before and after the command's name both count; a limit given after wins."""
+    args.models = (args.models or []) + (getattr(args, "models_after", None) or []) or None
+    for name in ("max_steps", "max_memory"):
+        after = getattr(args, name + "_after", None)
+        if after is not None:
+            setattr(args, name, after)
 
 
 def _overrides(pairs: list[str] | None) -> dict:
@@ -79,26 +113,40 @@ def _require(args) -> dict:
 
 
 def cmd_list(args) -> int:
-    print("scenarios (first match wins: --models, ./models, shipped):")
+    scenarios = []
     for entry in scenario_mod.scenario_files():
+        item = {"name": entry.name, "origin": entry.origin, "path": str(entry.path), "shadows": len(entry.shadows)}
         try:
-            text = scenario_mod.load(str(entry.path)).description
+            item["description"] = scenario_mod.load(str(entry.path)).description
         except CrossvalError as exc:  # one bad file is reported, the list goes on
-            text = f"(cannot be loaded: {exc})"
-        shadow = f" [shadows {len(entry.shadows)} file(s) of this name]" if entry.shadows else ""
-        print(f"  {entry.name:24s} {entry.origin:14s} {text}{shadow}")
+            item["error"] = str(exc)
+        scenarios.append(item)
     for note in scenario_mod.shadow_notes():
         log(note)
-    print("engines:")
+    listed = []
     for name, (ok, info) in engines.available().items():
         engine = engines.get(name)
-        state = "available" if ok else "unavailable"
         caps = engine.CAPABILITIES
-        kind = f"{caps.kinematics}{', reference' if caps.reference else ''}"
-        print(f"  {name:14s} {state:12s} [{kind}] {engine.description} {('(' + info + ')') if info else ''}")
+        listed.append({"name": name, "available": ok, "info": info, "kinematics": caps.kinematics,
+                       "reference": caps.reference, "description": engine.description,
+                       "settings": {k: {"default": v.default, "meaning": v.meaning} for k, v in engine.SETTINGS.items()}})
+    if args.json:
+        output.emit("list", {"scenarios": scenarios, "engines": listed})
+        return 0
+    print("scenarios (first match wins: --models, ./models, shipped):")
+    for item in scenarios:
+        text = item.get("description", f"(cannot be loaded: {item.get('error')})")
+        shadow = f" [shadows {item['shadows']} file(s) of this name]" if item["shadows"] else ""
+        print(f"  {item['name']:24s} {item['origin']:14s} {text}{shadow}")
+    print("engines:")
+    for item in listed:
+        state = "available" if item["available"] else "unavailable"
+        kind = f"{item['kinematics']}{', reference' if item['reference'] else ''}"
+        info = item["info"]
+        print(f"  {item['name']:14s} {state:12s} [{kind}] {item['description']} {('(' + info + ')') if info else ''}")
         if args.settings:
-            for key, setting in engine.SETTINGS.items():
-                print(f"      {key} = {setting.default!r}: {setting.meaning}")
+            for key, setting in item["settings"].items():
+                print(f"      {key} = {setting['default']!r}: {setting['meaning']}")
     return 0
 
 
@@ -125,8 +173,8 @@ def cmd_run(args) -> int:
     if args.csv:
         result.to_csv(args.csv)
     if args.json:
-        print(json.dumps({**result.summary(), **(uncertainty_json(uncertainty) if uncertainty else {}),
-                          "warnings": validity.warnings_json(warnings)}, indent=None))
+        output.emit("run", {**result.summary(), **(uncertainty_json(uncertainty) if uncertainty else {}),
+                            "warnings": validity.warnings_json(warnings)})
     else:
         print(f"{scn.name} on {result.engine} ({result.wall_time_s:.3f} s wall)")
         for name, peak in result.peaks().items():
@@ -156,7 +204,7 @@ def cmd_modes(args) -> int:
                "analytic_hz": exact.tolist()}
         if paper_beam:
             out["paper_table3_hz"] = list(PAPER_TABLE3_HZ[:args.count])
-        print(json.dumps(out))
+        output.emit("modes", out)
     else:
         print(f"{scn.name}: bending frequencies [Hz], {args.engine} vs analytic")
         for i, (f, fa) in enumerate(zip(freqs, exact), 1):
@@ -206,7 +254,8 @@ def cmd_reliability(args) -> int:
 
     return reliability_cli(args.scenario, args.samples, overrides=_overrides(args.set), uncertain=args.uncertain,
                            engine=args.engine, seed=args.seed, method=args.method, workers=args.workers,
-                           store=args.store, progress=not args.no_progress, json_path=args.json,
+                           store=args.store, progress=not args.no_progress, as_json=args.json,
+                           json_file=args.json_file,
                            batch=not args.no_batch, settings=_settings(args))
 
 
@@ -216,7 +265,7 @@ def cmd_sweep(args) -> int:
     return sweep_cli(args.scenario, args.engine, args.grid, overrides=_overrides(args.set),
                      settings=_settings(args), executor=args.executor, workers=args.workers,
                      scheduler=args.scheduler, store=args.store, progress=not args.no_progress, csv=args.csv,
-                     batch=not args.no_batch)
+                     batch=not args.no_batch, as_json=args.json)
 
 
 def cmd_compare(args) -> int:
@@ -251,11 +300,11 @@ def cmd_srs(args) -> int:
     except ValueError as exc:
         raise CrossvalError(f"srs: {exc}") from None
     if args.json:
-        print(json.dumps({"scenario": scn.name, "engine": args.engine, "channel": args.channel, "q": args.q,
-                          "filter": f"CFC {cfc}" if cfc else "none",
-                          "frequencies_hz": spectrum.frequencies.tolist(), "maximax": spectrum.maximax.tolist(),
-                          "pseudo_velocity": spectrum.pseudo_velocity.tolist(),
-                          "accurate": spectrum.accurate.tolist()}))
+        output.emit("srs", {"scenario": scn.name, "engine": args.engine, "channel": args.channel, "q": args.q,
+                            "filter": f"CFC {cfc}" if cfc else "none",
+                            "frequencies_hz": spectrum.frequencies.tolist(), "maximax": spectrum.maximax.tolist(),
+                            "pseudo_velocity": spectrum.pseudo_velocity.tolist(),
+                            "accurate": spectrum.accurate.tolist()})
     else:
         print(f"{scn.name} on {args.engine}: maximax SRS of {args.channel}, Q = {args.q:g}, {filter_text(cfc)}")
         for f, a, ok in zip(spectrum.frequencies, spectrum.maximax, spectrum.accurate):
@@ -287,8 +336,9 @@ def cmd_dbc(args) -> int:
     scn = with_requirement(_load(args), _require(args))
     for name in names:
         ok, why = engines.get(name).availability()
-        if not ok:
-            raise CrossvalError(f"--engines: {name} is not available here ({why})")
+        if not ok:  # an engine that cannot run: exit 1, as every command (a name that is no engine: 2)
+            print(f"error: engine {name} is not available: {_one_line(why)}", file=sys.stderr)
+            return 1
     boundaries, failed = [], False
     for name in names:
         boundary = damage_boundary(scn, name, settings.get(name), durations, args.count)
@@ -304,8 +354,8 @@ def cmd_dbc(args) -> int:
             failed = True
             log(f"dbc: the cushion check's drop failed on {reference}: {outcome.error}")
     if args.json:
-        print(json.dumps({"scenario": scn.name, "boundaries": [b.to_json() for b in boundaries],
-                          "cushion_check": check.to_json() if check else None}))
+        output.emit("dbc", {"scenario": scn.name, "boundaries": [b.to_json() for b in boundaries],
+                            "cushion_check": check.to_json() if check else None})
     else:
         for b in boundaries:
             closed = b.closed_form
@@ -341,6 +391,15 @@ def cmd_dbc(args) -> int:
     return 1 if failed else 0
 
 
+def _drift_json(drift) -> dict:
+    return {"scenario": drift.scenario, "engine": drift.engine, "passed": drift.passed, "missing": drift.missing,
+            "broken": drift.broken or None, "lines": drift.lines(),
+            "channels": {c: {"passed": d.passed, "max_deviation": d.max_deviation, "at_time_s": d.at_time,
+                             "allowed": d.allowed, "relative": d.relative} for c, d in drift.channels.items()},
+            "version_changes": {k: list(v) for k, v in drift.version_changes.items()},
+            "settings_changes": {k: list(v) for k, v in drift.settings_changes.items()}}
+
+
 def cmd_baseline(args) -> int:
     """``baseline check`` (exit 1 on drift), ``baseline update`` (rewrite, say what moved), ``baseline noise``."""
     from . import baseline
@@ -352,21 +411,27 @@ def cmd_baseline(args) -> int:
     for name in wanted or []:
         engines.get(name)
     baseline.require_baseline_dir()  # before any run: where to compare with, or to write
+    say = log if args.json else print  # with --json, stdout carries the document only
     if args.action == "noise":
         document = baseline.measure_noise(names, wanted, log=log)
         for label, why in document["not_measured"].items():
-            print(f"{label}: not measured, {why}")
+            say(f"{label}: not measured, {why}")
         for engine, channels in document["noise"].items():
-            print(f"{engine:14s} " + "  ".join(f"{c} {v:.2e}" for c, v in channels.items()))
-        print(f"wrote {baseline.noise_path()}")
+            say(f"{engine:14s} " + "  ".join(f"{c} {v:.2e}" for c, v in channels.items()))
+        say(f"wrote {baseline.noise_path()}")
+        if args.json:
+            output.emit("baseline", {"action": "noise", "noise": document["noise"],
+                                     "not_measured": document["not_measured"], "path": str(baseline.noise_path())})
         return 0
     drifted = failed = 0
     replaced: set[str] = set()
+    pairs: list[dict] = []
     for scenario_name, engine, outcome in baseline.runs(names, wanted):
         if outcome.unsupported:
             continue  # the engine does not model this scenario: nothing to store or check
         if not outcome.ok:
-            print(f"FAILED {scenario_name} {engine}: {outcome.error}")
+            say(f"FAILED {scenario_name} {engine}: {outcome.error}")
+            pairs.append({"scenario": scenario_name, "engine": engine, "passed": False, "error": outcome.error})
             failed += 1
             continue
         try:
@@ -376,25 +441,32 @@ def cmd_baseline(args) -> int:
                 raise
             if str(exc) not in replaced:  # a broken noise.json is named once, not once per pair
                 noise = exc.path == baseline.noise_path()
-                print(f"warning: {exc}" if noise else f"replaced the broken {exc.path}: {exc.problem}")
+                say(f"warning: {exc}" if noise else f"replaced the broken {exc.path}: {exc.problem}")
                 replaced.add(str(exc))
             baseline.write(outcome.result)
+            pairs.append({"scenario": scenario_name, "engine": engine, "written": True, "replaced": exc.problem})
             continue
+        pairs.append({**_drift_json(drift), **({"written": True} if args.action == "update" else {})})
         if args.action == "update":
             if not drift.passed:
                 for line in drift.lines():
-                    print(f"moved: {line}")
+                    say(f"moved: {line}")
             baseline.write(outcome.result)
             continue
         for line in drift.lines():
             if not drift.passed or args.verbose:
-                print(line)
+                say(line)
         drifted += not drift.passed
     if args.action == "update":
-        print(f"baselines written to {baseline.baseline_dir()}")
-        return 1 if failed else 0
-    print(f"baseline check: {drifted} drifted, {failed} failed to run")
-    return 1 if drifted or failed else 0
+        say(f"baselines written to {baseline.baseline_dir()}")
+        code = 1 if failed else 0
+    else:
+        say(f"baseline check: {drifted} drifted, {failed} failed to run")
+        code = 1 if drifted or failed else 0
+    if args.json:
+        output.emit("baseline", {"action": args.action, "folder": str(baseline.baseline_dir()), "drifted": drifted,
+                                 "failed": failed, "pairs": pairs})
+    return code
 
 
 def _converge_envelope(args) -> int:
@@ -430,11 +502,31 @@ def cmd_converge(args) -> int:
         print(f"error: engine {args.engine} is not available: {reason}", file=sys.stderr)
         return 1
     if args.envelope:
+        if args.json:
+            raise CrossvalError("--json: not with --envelope (its study is on the report's studies page); drop one")
         return _converge_envelope(args)
     log(f"converge {scn.name} on {args.engine} ({'quick' if args.quick else 'full'} ladder) against the converged "
         f"{engines.reference_for(args.engine)} ...")
     study = convergence_study(scn, args.engine, "quick" if args.quick else "full", log=log)
-    print(f"{scn.name}: {args.engine} ({study.version}) vs {study.reference_engine} "
+    if args.json:
+        output.emit("converge", study.to_dict())
+    else:
+        _print_convergence(scn, study)
+    if args.reports:
+        from .io import atomic_write_text
+        from .report.studies_page import convergence_markdown, pareto_figure
+
+        folder = Path(args.reports)
+        figure = pareto_figure([study], folder / "figures" / f"converge_{scn.name}_{args.engine}.png")
+        page = folder / f"converge_{scn.name}_{args.engine}.md"
+        atomic_write_text(page, f"# Convergence of `{args.engine}` on `{scn.name}`\n"
+                          + convergence_markdown(study, f"figures/{figure.name}"))
+        (log if args.json else print)(f"wrote {page} and {figure}")
+    return 0
+
+
+def _print_convergence(scn, study) -> None:
+    print(f"{scn.name}: {study.engine} ({study.version}) vs {study.reference_engine} "
           f"{settings_text(study.reference_settings)} ({study.reference_wall_s:.2f} s); {study.ladder_name} ladder, "
           f"{study.wall_time_s:.1f} s")
     keys = list(dict.fromkeys(k for p in study.points for k in p.settings))
@@ -462,17 +554,6 @@ def cmd_converge(args) -> int:
     print(f"  cheapest meeting the requirement ({requirement}): "
           + (f"{settings_text(best.settings)} ({best.wall_time_s:.4f} s per drop)" if best
              else "not met on this ladder"))
-    if args.reports:
-        from .io import atomic_write_text
-        from .report.studies_page import convergence_markdown, pareto_figure
-
-        folder = Path(args.reports)
-        figure = pareto_figure([study], folder / "figures" / f"converge_{scn.name}_{args.engine}.png")
-        page = folder / f"converge_{scn.name}_{args.engine}.md"
-        atomic_write_text(page, f"# Convergence of `{args.engine}` on `{scn.name}`\n"
-                          + convergence_markdown(study, f"figures/{figure.name}"))
-        print(f"wrote {page} and {figure}")
-    return 0
 
 
 def cmd_scales(args) -> int:
@@ -489,38 +570,50 @@ def cmd_scales(args) -> int:
     cases = select_cases(args.cases) if args.cases else list(CASES)
     study = scale_study(names, cases, log=log if not args.json else None)
     if args.json:
-        print(json.dumps(study.to_dict(), indent=1))
+        output.emit("scales", study.to_dict())
     else:
         print(table_text(study))
     return 1 if args.strict and not study.acceptable else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m crossval", description=__doc__)
-    parser.add_argument("--models", action="append", metavar="DIR",
-                        help="also look for scenarios here (searched first; repeatable)")
-    parser.add_argument("--max-steps", type=float, default=None, metavar="N",
-                        help="refuse a run of more time steps than this (default 2e7)")
-    parser.add_argument("--max-memory", type=float, default=None, metavar="GIB",
-                        help="refuse a run that would need more memory than this [GiB] (default 4)")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(prog="python -m crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"crossval {__version__}",
+                        help="print crossval's version and exit")
+    _global_options(parser)
+    common = argparse.ArgumentParser(add_help=False)
+    _global_options(common, after=True)
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    class _Commands:  # every command: its help as its description, the global options, defaults shown
+        @staticmethod
+        def add_parser(name, help):
+            return commands.add_parser(name, help=help, description=help, parents=[common], formatter_class=_Help)
+
+    sub = _Commands()
+
+    def json_arg(p, what="the result"):
+        p.add_argument("--json", action="store_true",
+                       help=f"print {what} as one JSON document (the header of every command: schema, command, "
+                            "crossval, units)")
 
     def scenario_args(p, optional=False):
         if optional:
             p.add_argument("scenario", nargs="?", default="hao_chen_2015", help="scenario name or a TOML path")
         else:
             p.add_argument("scenario", help="scenario name (see list) or a TOML path")
-        p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key")
+        p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key; repeatable")
 
     p = sub.add_parser("list", help="scenarios and engines")
     p.add_argument("--settings", action="store_true", help="also each engine's settings, defaults and meaning")
+    json_arg(p, "the scenarios and the engines (with their settings)")
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("run", help="run one scenario on one engine")
     scenario_args(p)
-    p.add_argument("--engine", default="fem")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="engine setting, e.g. n_elements=20")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    json_arg(p, "the peaks, settings, versions, uncertainty and warnings")
     p.add_argument("--csv", metavar="FILE", help="write the time history as CSV")
     p.add_argument("--no-uncertainty", action="store_true",
                    help="reference engines: skip the numerical uncertainty (two coarser runs)")
@@ -528,10 +621,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("modes", help="natural frequencies of the critical component")
     scenario_args(p)
-    p.add_argument("--engine", default="fem")
-    p.add_argument("--opt", action="append", metavar="KEY=VALUE")
-    p.add_argument("--count", type=int, default=5)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="engine setting, e.g. n_elements=20")
+    p.add_argument("--count", type=int, default=5, help="how many bending modes")
+    json_arg(p, "the frequencies")
     p.set_defaults(func=cmd_modes)
 
     p = sub.add_parser("compare", help="compare engines on one scenario")
@@ -541,7 +634,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--opt", action="append", metavar="ENGINE.KEY=VALUE", help="engine setting, e.g. mujoco.links=14")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
     p.add_argument("--require", action="append", metavar="[CHANNEL=]PERCENT%", help=REQUIRE_HELP)
-    p.add_argument("--json", action="store_true")
+    json_arg(p, "the comparisons")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("all", help="run every scenario on every engine and write reports/")
@@ -558,9 +651,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_all)
 
     p = sub.add_parser("bench", help="wall time per drop for each engine")
-    p.add_argument("scenario", nargs="?", default="hao_chen_2015")
-    p.add_argument("--engines", default=None)
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("scenario", nargs="?", default="hao_chen_2015", help="scenario name or a TOML path")
+    p.add_argument("--engines", default=None, help="comma-separated subset of engines (default: every available one)")
+    p.add_argument("--repeats", type=int, default=5, help="runs per engine (the fastest is kept)")
     p.add_argument("--sweep", action="store_true", help="cases per second of a sweep with 1 and 2 workers")
     p.add_argument("--cases", type=int, default=200, help="sweep size for --sweep")
     p.add_argument("--batch", action="store_true", help="drops per second of the batched fem against single runs")
@@ -574,43 +667,49 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reliability", help="P(peak root stress > allowable) under the scenario's [uncertain] inputs")
     scenario_args(p)
-    p.add_argument("--samples", type=int, default=10_000)
-    p.add_argument("--uncertain", default=None, metavar="FILE.toml", help="TOML file with the [uncertain] table")
-    p.add_argument("--engine", default="fem")
+    p.add_argument("--samples", type=int, default=10_000, help="Monte Carlo (or importance) samples")
+    p.add_argument("--uncertain", default=None, metavar="FILE.toml",
+                   help="TOML file with the [uncertain] table (default: the scenario's own)")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="engine setting, e.g. --opt n_elements=8")
-    p.add_argument("--method", choices=("auto", "monte-carlo", "importance"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--method", choices=("auto", "monte-carlo", "importance"), default="auto",
+                   help="auto: Monte Carlo, importance sampling at the design point when it sees too few failures")
+    p.add_argument("--seed", type=int, default=0, help="the random seed (the same seed gives the same samples)")
+    p.add_argument("--workers", type=int, default=1, help="processes")
     p.add_argument("--store", default=None, metavar="FILE.jsonl", help="samples store; a rerun resumes from it")
-    p.add_argument("--json", default=None, metavar="FILE.json")
+    json_arg(p, "the estimate, its intervals and the inputs' importance")
+    p.add_argument("--json-file", default=None, metavar="FILE.json", help="write that JSON document to this file")
     p.add_argument("--no-batch", action="store_true", help="fem drops one by one (the same results, slower)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_reliability)
 
     p = sub.add_parser("sweep", help="one engine over a grid of scenario overrides, in parallel")
     scenario_args(p)
-    p.add_argument("--engine", default="fem")
-    p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:COUNT|KEY=V1,V2")
-    p.add_argument("--opt", action="append", metavar="KEY=VALUE")
-    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
+    p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:COUNT|KEY=V1,V2",
+                   help="one axis of the grid: COUNT values from START to STOP, or the values listed; repeatable")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="engine setting, e.g. n_elements=8")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local: a process pool here; dask: a dask.distributed cluster")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler address")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     p.add_argument("--store", default=None, metavar="FILE.jsonl", help="results store; a rerun resumes from it")
-    p.add_argument("--csv", default=None)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--csv", default=None, metavar="FILE", help="write one line per case as CSV")
+    json_arg(p, "every case's peaks")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--no-batch", action="store_true", help="fem cases one a task (the same records, slower)")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("srs", help="shock response spectrum of one engine's drop")
     scenario_args(p)
-    p.add_argument("--engine", default="fem")
-    p.add_argument("--opt", action="append", metavar="KEY=VALUE")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="engine setting, e.g. n_elements=20")
     p.add_argument("--channel", default="main_acc", help="main_acc (the product) or tip_abs_acc (the component)")
     p.add_argument("--q", type=float, default=10.0, help="amplification Q = 1 / (2 zeta)")
     p.add_argument("--low", type=float, default=10.0, help="lowest natural frequency [Hz]")
     p.add_argument("--high", type=float, default=10_000.0, help="highest natural frequency [Hz]")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
-    p.add_argument("--json", action="store_true")
+    json_arg(p, "the spectrum")
     p.set_defaults(func=cmd_srs)
 
     p = sub.add_parser("dbc", help="damage boundary curve (half-sine pulses) per engine, and the cushion check")
@@ -622,24 +721,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--require", action="append", metavar="root_stress=PERCENT%",
                    help="accuracy requirement on the root stress: a critical peak further than this from the exact "
                         "modal boundary is marked (default: the scenario's [acceptance], else 1%%)")
-    p.add_argument("--json", action="store_true")
+    json_arg(p, "the boundaries and the cushion check")
     p.set_defaults(func=cmd_dbc)
 
     p = sub.add_parser("baseline", help="stored regression baselines: check (exit 1 on drift), update, noise")
-    p.add_argument("action", choices=("check", "update", "noise"))
+    p.add_argument("action", choices=("check", "update", "noise"),
+                   help="check: fresh runs against the stored baselines; update: rewrite them; noise: measure the "
+                        "noise floor across BLAS kernels")
     p.add_argument("scenario", nargs="*", help="scenario names (default: every shipped one)")
     p.add_argument("--engines", default=None, help="comma-separated (default: every available engine)")
     p.add_argument("--verbose", action="store_true", help="check: also list the channels that pass")
+    json_arg(p, "every pair's drift (or the noise floor)")
     p.set_defaults(func=cmd_baseline)
 
     p = sub.add_parser("converge", help="refinement study of one engine against the converged reference of its kinematics")
     scenario_args(p)
-    p.add_argument("--engine", default="fem")
+    p.add_argument("--engine", default="fem", help="the engine (see list)")
     p.add_argument("--reports", default=None, help="also write the study page here")
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--quick", action="store_true", help="the engine's short ladder")
     p.add_argument("--envelope", action="store_true",
                    help="the ladder over the envelope of the shipped scenarios; picks on the worst case")
     p.add_argument("--require", action="append", metavar="[CHANNEL=]PERCENT%", help=REQUIRE_HELP)
+    json_arg(p, "the study")
     p.set_defaults(func=cmd_converge)
 
     p = sub.add_parser("scales", help="every engine at its defaults on the paper's drop rescaled 0.01x and 100x in "
@@ -648,7 +751,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", default=None,
                    help="comma-separated case labels or families (paper, stiffness, length, mass, 'beam E x100'); "
                         "default: all")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    json_arg(p, "the study")
     p.add_argument("--strict", action="store_true",
                    help="exit 1 unless every engine passes or refuses in one line on every similar case (on the "
                         "beam alone 100x stiffer: or fails flagged outside its validated envelope)")
@@ -754,10 +857,12 @@ def main(argv: list[str] | None = None) -> int:
     # SIGTERM and SIGHUP are handled like Ctrl-C (see _INTERRUPTS); exit 130
     handled = _INTERRUPTS if threading.current_thread() is threading.main_thread() else ()
     previous = {sig: signal.signal(sig, _interrupt) for sig in handled}
+    _merge_global_options(args)
+    from .engines.base import LIMITS, set_limits
+
+    limits = dict(LIMITS)  # this command's limits end with it (main called again in one process starts afresh)
     try:
         scenario_mod.set_user_dirs(args.models)
-        from .engines.base import set_limits
-
         set_limits(args.max_steps, None if args.max_memory is None else args.max_memory * 2**30)
         code = args.func(args)
         sys.stdout.flush()  # a closed pipe or a full disk shows here, not in the interpreter's exit flush
@@ -788,6 +893,7 @@ def main(argv: list[str] | None = None) -> int:
             pass
         return 130
     finally:
+        LIMITS.update(limits)
         for sig, handler in previous.items():
             if handler is not None:  # None: a handler set outside Python, left alone
                 signal.signal(sig, handler)

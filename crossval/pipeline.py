@@ -21,14 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import engines, scenario as scenario_mod, validity
+from . import engines, output, scenario as scenario_mod, validity
 from .compare import PairComparison, compare, requirements, with_requirement
 from .engines import REFERENCES, RunOutcome, run_safely
 from .errors import CrossvalError
+from .exec.pool import parallel_map
 from .metrics import peak_relative_error
 from .reference import modes as modal
 from .result import CHANNELS, COMPARED
-from .exec.pool import parallel_map
 from .runtime import log
 from .scenario import Scenario
 from .uncertainty import reference_uncertainty
@@ -500,7 +500,7 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
                c: runs.model_form.channels[c].peak_error for c in COMPARED if c in runs.model_form.channels},
            "warnings": validity.warnings_json(warnings)}
     if as_json:
-        print(json.dumps(out))
+        output.emit("compare", out)
         return code
     from .filters import filter_text
 

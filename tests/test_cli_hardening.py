@@ -135,7 +135,7 @@ def test_a_reliability_json_output_is_checked_before_computing(tmp_path, monkeyp
     make, expected = BAD_FILES[bad]
     path = make(tmp_path)
     proc = cli("reliability", "hao_chen_2015", "--uncertain", str(_inputs(tmp_path)), "--samples", "10",
-               "--no-progress", "--json", path)
+               "--no-progress", "--json-file", path)
     assert proc.returncode == 2, proc.stderr
     assert expected.lower() in _one_line(proc.stderr).lower()
 

@@ -126,11 +126,10 @@ def test_old_or_foreign_records_are_not_trusted(tmp_path, old):
 
 
 def _reliability(path, tmp_path, store):
-    out = tmp_path / "p.json"
     proc = cli("reliability", str(path), "--samples", "24", "--uncertain", str(tmp_path / "unc.toml"), "--method",
-               "monte-carlo", "--seed", "3", *CHEAP, "--store", str(store), "--json", str(out), "--no-progress")
+               "monte-carlo", "--seed", "3", *CHEAP, "--store", str(store), "--json", "--no-progress")
     assert proc.returncode == 0, proc.stderr
-    result = json.loads(out.read_text())
+    result = json.loads(proc.stdout)
     return result["ran"], result["resumed"]
 
 

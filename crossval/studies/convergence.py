@@ -102,6 +102,30 @@ class ConvergenceStudy:
     def default(self) -> LadderPoint | None:
         return next((p for p in self.points if p.is_default), None)
 
+    def to_dict(self) -> dict:
+        """The study as plain data (``converge --json``): every rung with its errors and verdicts, the observed
+        orders, the cheapest rung per threshold and meeting the requirement."""
+        def point(p: LadderPoint | None) -> dict | None:
+            if p is None:
+                return None
+            return {**dataclasses.asdict(p), "ok": p.ok, "meets_requirement": p.meets_requirement}
+
+        best = self.cheapest_meeting_requirement
+        return {
+            "scenario": self.scenario, "engine": self.engine, "version": self.version, "ladder": self.ladder_name,
+            "reference": {"engine": self.reference_engine, "settings": self.reference_settings,
+                          "version": self.reference_version, "wall_time_s": self.reference_wall_s,
+                          "peaks": self.reference_peaks},
+            "requirement": {c: {"rel": t.rel, "abs": t.absolute, "reason": t.reason}
+                            for c, t in self.requirement.items()},
+            "points": [point(p) for p in self.points],
+            "orders": [{**dataclasses.asdict(o), "saturated": o.saturated} for o in self.orders],
+            "cheapest_per_threshold": {f"{t:g}": None if p is None else p.settings
+                                       for t, p in self.recommendations.items()},
+            "cheapest_meeting_requirement": None if best is None else best.settings,
+            "wall_time_s": self.wall_time_s,
+        }
+
 
 def generic_ladder(engine: str, quick: bool = False) -> list[dict[str, Any]]:
     """A ladder from an engine's ``DEFAULTS``: its cell count halved and doubled, its numeric step too."""

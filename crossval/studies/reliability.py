@@ -22,7 +22,6 @@ of the scenario or its curve file, other settings or another version, the sample
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import sys
@@ -587,19 +586,21 @@ def uncertain_table_from_file(path) -> dict:
 
 def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, Any] | None = None,
                     uncertain=None, engine: str = REFERENCE_ENGINE, seed: int = 0, method: str = "auto",
-                    workers: int = 1, store=None, progress: bool = True, json_path=None, batch: bool = True,
-                    settings: Mapping[str, Any] | None = None) -> int:
+                    workers: int = 1, store=None, progress: bool = True, as_json: bool = False, json_file=None,
+                    batch: bool = True, settings: Mapping[str, Any] | None = None) -> int:
     """``crossval reliability SCENARIO --samples N``: the scenario's ``[uncertain]`` table, or ``uncertain`` (a
-    table, or a TOML file holding one); prints the estimate and the inputs' importance, optionally a JSON file."""
-    from ..io import atomic_write_text, check_writable
+    table, or a TOML file holding one); prints the estimate and the inputs' importance, or with ``json`` its JSON
+    document (:mod:`crossval.output`) instead, and with ``json_file`` writes that document to a file."""
+    from .. import output
+    from ..io import check_writable
 
     samples, seed = check_study_size(samples, seed)
     if store is not None:  # the outputs before anything runs: a folder, a FIFO, a device, read-only, ulimit -f
         # past ``ulimit -f``: no room for one chunk of records (a store filling up during the run keeps its
         # samples, and a rerun resumes)
         check_writable(store, "--store", kind="append", size=min(samples, EVAL_CHUNK) * SAMPLE_RECORD_BYTES)
-    if json_path is not None:
-        check_writable(json_path, "--json")
+    if json_file is not None:
+        check_writable(json_file, "--json-file")
     scn = scenario_mod.load(scenario_name, overrides)
     if isinstance(uncertain, (str, Path)):
         uncertain = uncertain_table_from_file(uncertain)
@@ -611,13 +612,16 @@ def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, An
     table = spec
     result = reliability(scn, table, samples, engine=engine, seed=seed, batch=batch, store=store,
                          progress=progress, method=method, workers=workers, settings=settings)
-    print(result.summary())
-    for key, value in result.importance.items():
-        rho = value["spearman"]
-        text = f"{rho:+.3f}" if math.isfinite(rho) else f"undefined ({value.get('undefined') or 'constant'})"
-        print(f"  {key}: Spearman {text}")
-    if json_path:
-        atomic_write_text(json_path, json.dumps(result.to_json(), indent=2, allow_nan=True) + "\n")
+    if as_json:
+        output.emit("reliability", result.to_json())
+    else:
+        print(result.summary())
+        for key, value in result.importance.items():
+            rho = value["spearman"]
+            text = f"{rho:+.3f}" if math.isfinite(rho) else f"undefined ({value.get('undefined') or 'constant'})"
+            print(f"  {key}: Spearman {text}")
+    if json_file:
+        output.emit("reliability", result.to_json(), path=json_file)
     return 0
 
 

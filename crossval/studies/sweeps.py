@@ -15,7 +15,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .. import engines, scenario as scenario_mod
+from .. import engines, output, scenario as scenario_mod
 from ..errors import CrossvalError
 from ..exec import Executor, check as check_executor
 from ..exec.cluster import dask_worker_config
@@ -656,7 +656,7 @@ def _corners(axes: Sequence[tuple[str, list]], limit: int = FULL_SETTINGS_CHECK)
 def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence[str] = (),
               overrides: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None,
               executor: str = "local", workers: int | None = None, scheduler: str | None = None, store=None,
-              progress: bool = True, csv=None, batch: bool = True) -> int:
+              progress: bool = True, csv=None, batch: bool = True, as_json: bool = False) -> int:
     """``crossval sweep``: one engine over a grid of overrides; prints peak root stress per case.
 
     Exit 2 (CrossvalError) for bad input, found before any worker starts: the grid (COUNT >= 1, a key once), every
@@ -692,14 +692,25 @@ def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence
                               "error"])]
     tasks = (f" ({result.tasks} tasks on {min(result.slots, result.tasks)} workers, task overhead "
              f"{100 * result.task_overhead:.1f} %)") if result.tasks else ""
-    print(f"{len(cases)} cases of {scenario_name} on {engine} ({executor}): ran {result.ran}, from the store "
-          f"{result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s{tasks}")
+    say = log if as_json else print  # with --json, stdout carries the document only
+    say(f"{len(cases)} cases of {scenario_name} on {engine} ({executor}): ran {result.ran}, from the store "
+        f"{result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s{tasks}")
     for case, record in zip(cases, result.records):
         values = [case.overrides.get(k, "") for k in keys]
         peaks = [record["peaks"].get(c, [math.nan])[0] for c in ("root_stress", "tip_rel_disp", "tip_rel_acc")]
         lines.append(",".join(map(str, values + peaks + [record["wall_time_s"], json.dumps(record["error"])])))
-        status = f"FAILED: {record['error']}" if record["error"] else f"root stress {abs(peaks[0]) / 1e6:9.3f} MPa"
-        print(f"  {_label(case.overrides)}: {status}")
+        if not as_json:
+            status = f"FAILED: {record['error']}" if record["error"] else f"root stress {abs(peaks[0]) / 1e6:9.3f} MPa"
+            print(f"  {_label(case.overrides)}: {status}")
+    if as_json:
+        output.emit("sweep", {
+            "scenario": scenario_name, "engine": engine, "executor": executor, "ran": result.ran,
+            "resumed": result.resumed, "failed": len(result.failed), "wall_time_s": result.wall_time_s,
+            "cases": [{"overrides": case.overrides, "settings_used": record.get("settings_used", {}),
+                       "peaks": {c: {"value": v[0], "abs": abs(v[0]), "time": v[1]}
+                                 for c, v in record["peaks"].items()},
+                       "wall_time_s": record["wall_time_s"], "error": record["error"]}
+                      for case, record in zip(cases, result.records)]})
     if csv:
         try:
             atomic_write_text(csv, "\n".join(lines) + "\n")
