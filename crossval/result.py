@@ -80,6 +80,15 @@ class TimeHistory:
     def provides(self, channel: str) -> bool:
         return channel in self.channels
 
+    @property
+    def dt(self) -> float:
+        """The time step the run integrated with [s]: its ``dt_used`` (every engine reports it), else the sample
+        spacing (a history built by hand). The samples may be coarser (``sample_period`` of the simulators)."""
+        used = self.settings.get("dt_used")
+        if isinstance(used, (int, float)) and not isinstance(used, bool):
+            return float(used)
+        return float(self.time[1] - self.time[0]) if self.time.size > 1 else math.nan
+
     def __reduce__(self):  # read-only views do not pickle: rebuild from plain copies (process pools)
         return (TimeHistory, (np.array(self.time), {k: np.array(v) for k, v in self.channels.items()}, self.engine,
                               self.scenario, dict(self.settings), dict(self.versions), self.wall_time_s,

@@ -92,7 +92,7 @@ def test_root_stress_multiplier_converges_faster_than_curvature(baseline):
     sizes = (2, 4, 8)
 
     def error(n, method):
-        got = ENGINE.run(baseline, {"n_elements": n, "step": 1e-5, "stress_method": method})
+        got = ENGINE.run(baseline, {"n_elements": n, "dt": 1e-5, "stress_method": method})
         return abs(got.peak("root_stress").value / ref - 1)
 
     multiplier = [error(n, "multiplier") for n in sizes]
@@ -126,8 +126,8 @@ def test_newton_failure_is_an_engine_failure(baseline):
 @pytest.mark.parametrize("settings, match", [
     ({"solver": "rk44"}, "refused"),
     ({"spectral_radius": 1.5}, r"\(0, 1\]"),
-    ({"step": 0.01}, "does not resolve the first beam period"),
-    ({"step": 1.0}, "exceeds the window"),
+    ({"dt": 0.01}, "does not resolve the first beam period"),
+    ({"dt": 1.0}, "exceeds the window"),
     ({"n_elemnts": 8}, "did you mean 'n_elements'"),
 ])
 def test_bad_settings_are_one_line_settings_errors(baseline, settings, match):
@@ -138,7 +138,7 @@ def test_bad_settings_are_one_line_settings_errors(baseline, settings, match):
 
 def test_no_files_and_no_console_output(baseline, tmp_path, monkeypatch, capfd):
     monkeypatch.chdir(tmp_path)
-    ENGINE.run(baseline, {"step": 1e-5})
+    ENGINE.run(baseline, {"dt": 1e-5})
     ENGINE.modes(baseline)
     with pytest.raises(EngineFailure):
         ENGINE.run(baseline, {"newton_tolerance": 1e-12})

@@ -69,7 +69,7 @@ def test_gebeam_clamp_multiplier_converges_faster_than_the_element_moment(baseli
     ref = _fem("hao_chen_2015").peak("root_stress").value
 
     def error(n, method):
-        got = GEBEAM.run(baseline, {"n_elements": n, "step": 1e-5, "stress_method": method})
+        got = GEBEAM.run(baseline, {"n_elements": n, "dt": 1e-5, "stress_method": method})
         return abs(got.peak("root_stress").value / ref - 1)
 
     sizes = (2, 4, 8)
@@ -108,7 +108,7 @@ def test_gebeam_model_is_the_documented_one(baseline):
 def test_modal_error_falls_with_the_number_of_modes(baseline):
     ref = _fem("hao_chen_2015")
     counts = (1, 2, 4, 8)
-    runs = [MODAL.run(baseline, {"n_modes": n, "step": 1e-5}) for n in counts]
+    runs = [MODAL.run(baseline, {"n_modes": n, "dt": 1e-5}) for n in counts]
     stress = [abs(_errors(r, ref, ["root_stress"])["root_stress"]) for r in runs]
     # mode-displacement stress recovery misses the truncated modes' quasi-static share of the root moment:
     # measured 5.5, 1.3, 0.31, 0.075 % low, ~n^-2
@@ -117,7 +117,7 @@ def test_modal_error_falls_with_the_number_of_modes(baseline):
     tip = [abs(_errors(r, ref, ["tip_rel_disp"])["tip_rel_disp"]) for r in runs]
     assert tip[0] > 1e-3 and max(tip[1:]) < 1e-4, tip  # 0.13 % with one mode, < 0.005 % from two on
     # mode acceleration (clamp reaction plus the truncated modes' static response): converged with one mode
-    fixed = MODAL.run(baseline, {"n_modes": 1, "step": 1e-5, "stress_recovery": "mode-acceleration"})
+    fixed = MODAL.run(baseline, {"n_modes": 1, "dt": 1e-5, "stress_recovery": "mode-acceleration"})
     assert abs(_errors(fixed, ref, ["root_stress"])["root_stress"]) < 1e-4  # measured 2.8e-5
 
 
@@ -174,7 +174,7 @@ def test_modal_basis_stress_is_the_mode_clamp_moment(baseline):
     (GEBEAM, {"solver": "rk44"}, "refused"),
     (GEBEAM, {"shear": "soft"}, "must be one of"),
     (MODAL, {"n_modes": 40}, "raise fe_elements"),
-    (MODAL, {"step": 0.01}, "does not resolve the first beam period"),
+    (MODAL, {"dt": 0.01}, "does not resolve the first beam period"),
 ])
 def test_bad_settings_are_one_line_settings_errors(baseline, engine, settings, match):
     with pytest.raises(SettingsError, match=match) as info:
@@ -185,7 +185,7 @@ def test_bad_settings_are_one_line_settings_errors(baseline, engine, settings, m
 @pytest.mark.parametrize("engine", [GEBEAM, MODAL], ids=lambda e: e.name)
 def test_symbolic_and_python_user_functions_agree(engine):
     scn = scenario.load("unilateral_baseline")  # the unilateral law exercises max(y1, 0)
-    settings = {"step": 1e-5}
+    settings = {"dt": 1e-5}
     symbolic, python = engine.run(scn, settings), engine.run(scn, {**settings, "user_function": "python"})
     assert symbolic.settings["user_function_used"] == "symbolic"
     for channel, values in symbolic.channels.items():
@@ -200,8 +200,8 @@ def test_modal_refuses_more_modes_than_it_keeps(baseline):
 
 def test_no_files_and_no_console_output(baseline, tmp_path, monkeypatch, capfd):
     monkeypatch.chdir(tmp_path)
-    GEBEAM.run(baseline, {"n_elements": 2, "step": 2e-5})
-    MODAL.run(baseline, {"n_modes": 2, "step": 2e-5})
+    GEBEAM.run(baseline, {"n_elements": 2, "dt": 2e-5})
+    MODAL.run(baseline, {"n_modes": 2, "dt": 2e-5})
     MODAL.modes(baseline, count=2)
     assert list(tmp_path.iterdir()) == []
     assert capfd.readouterr() == ("", "")

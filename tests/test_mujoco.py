@@ -124,16 +124,16 @@ def test_window_and_provenance(baseline_run, baseline):
     settings = baseline_run.settings
     assert settings["stiffness_rule"] == "f1f2-matched" and settings["stiffness_scale"] > 1.0
     engine = MujocoEngine()
-    assert settings["timestep_used"] < engine.stable_timestep(baseline, engine.resolve_settings(baseline))
+    assert settings["dt_used"] < engine.stable_timestep(baseline, engine.resolve_settings(baseline))
 
 
 def test_unstable_step_is_refused_with_the_limit(engine, baseline):
     settings = engine.resolve_settings(baseline)
     limit = engine.stable_timestep(baseline, settings)
     with pytest.raises(SettingsError, match=r"stability limit is " + f"{limit:.3g}".replace(".", r"\.")) as info:
-        engine.run(baseline, {"timestep": 1.5 * limit})
+        engine.run(baseline, {"dt": 1.5 * limit})
     assert "\n" not in str(info.value)
-    engine.resolve_settings(baseline, {"timestep": 0.9 * limit})  # just below the limit is accepted
+    engine.resolve_settings(baseline, {"dt": 0.9 * limit})  # just below the limit is accepted
 
 
 def test_discrete_integrator_is_not_limited_by_the_chain(engine, baseline):
@@ -144,7 +144,7 @@ def test_discrete_integrator_is_not_limited_by_the_chain(engine, baseline):
 def test_divergence_fails_visibly_and_clears_the_callback(engine, baseline):
     short = baseline.with_overrides({"drop.duration": 0.002})
     settings = engine.resolve_settings(short)
-    unstable = {**settings, "timestep": 5 * engine.stable_timestep(short, settings)}
+    unstable = {**settings, "dt": 5 * engine.stable_timestep(short, settings)}
     with pytest.raises(EngineFailure, match="diverged"):
         engine._run(short, unstable)  # bypasses validate() on purpose: a real unstable MuJoCo run
     assert mujoco.get_mjcb_act_bias() is None

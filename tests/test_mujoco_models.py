@@ -149,8 +149,8 @@ def test_flex_refuses_an_unstable_step(baseline):
     engine = FlexEngine()
     limit = engine.stable_timestep(baseline, engine.resolve_settings(baseline))
     with pytest.raises(SettingsError, match="stability limit"):
-        engine.resolve_settings(baseline, {"timestep": 1.05 * limit})
-    engine.resolve_settings(baseline, {"timestep": 0.95 * limit})
+        engine.resolve_settings(baseline, {"dt": 1.05 * limit})
+    engine.resolve_settings(baseline, {"dt": 0.95 * limit})
 
 
 def test_flex_names_the_explicit_damping_when_its_step_is_past_the_limit():

@@ -74,7 +74,7 @@ def test_thread_counts_and_chunks_agree_bit_for_bit(batched, members):
 def test_channel_subset_and_step(members, batched):
     out = rollout.rollout_peaks(members[:1], channels=["root_stress", "tip_rel_acc"], chunk_steps=1000)
     np.testing.assert_array_equal(out["value"][0], batched[1]["value"][0, [4, 3]])
-    step = engines.get("mujoco-native").run(members[0]).settings["timestep_used"]
+    step = engines.get("mujoco-native").run(members[0]).settings["dt_used"]
     assert out["dt_used"][0] == step
 
 

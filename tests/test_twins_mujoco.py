@@ -283,7 +283,7 @@ def test_native_differs_by_design_under_discrete():
     """``discrete`` takes the native spring implicitly, ``mujoco``'s bias stays explicit: ``native.py`` documents
     ~1e-3 of the peaks at h = 2e-6 s.  Held to (1e-5, 5e-3): a different integration, not a different law."""
     scn = short(scenario_mod.load("hao_chen_2015"))
-    options = {"integrator": "discrete", "timestep": 2e-6}
+    options = {"integrator": "discrete", "dt": 2e-6}
     native = engines.get("mujoco-native").run(scn, {**options_of("mujoco-native", False), **options})
     chain = engines.get("mujoco").run(scn, {**options_of("mujoco", False), **options})
     diff = differences(native, chain)

@@ -130,6 +130,12 @@ def check_plan(engine: str, plan: RunPlan, scenario: Scenario, step_key: str) ->
                             f"use a smaller step or sample period")
 
 
+#: the setting that holds every engine's time step [s] (a number, or "auto": :meth:`Engine.time_step`)
+STEP_SETTING = "dt"
+#: settings an older crossval named otherwise: refused with the new name, never silently taken
+RENAMED_SETTINGS = {"timestep": STEP_SETTING, "step": STEP_SETTING}
+
+
 @dataclass(frozen=True)
 class Setting:
     """One engine setting: its default (the default's type is the setting's type) and what it means."""
@@ -244,6 +250,10 @@ class Engine:
         settings = dict(self.DEFAULTS)
         for source in (scenario.engine_settings(self.name), overrides or {}):
             for key, value in source.items():
+                if key in RENAMED_SETTINGS and RENAMED_SETTINGS[key] in self.SETTINGS:
+                    new = RENAMED_SETTINGS[key]
+                    raise SettingsError(f"{self.name}: the setting '{key}' is called '{new}' now (every engine's "
+                                        f"time step is {new}); write {new} = {value!r}")
                 if key not in self.SETTINGS:
                     close = difflib.get_close_matches(key, list(self.SETTINGS), n=1)
                     hint = f" (did you mean '{close[0]}'?)" if close else f"; known: {', '.join(self.SETTINGS)}"
@@ -257,10 +267,19 @@ class Engine:
         declare :meth:`plan` call ``super().validate`` to have it checked against :data:`LIMITS`."""
         plan = self.plan(scenario, settings)
         if plan is not None:
-            check_plan(self.name, plan, scenario, self.STEP_SETTING)
+            check_plan(self.name, plan, scenario, STEP_SETTING)
 
-    #: the setting that holds the time step (named in refusals)
-    STEP_SETTING = "dt"
+    # ------------------------------------------------------------------------------------------ time step
+    def time_step(self, scenario: Scenario, settings: Mapping[str, Any]) -> float:
+        """The time step [s] a run at ``settings`` asks for: the ``dt`` setting, or for ``"auto"`` the engine's
+        :meth:`auto_time_step` (the one place ``"auto"`` becomes a number). The step a run actually took (after
+        rounding to whole steps over the window, or a simulator's own choice) is its result's ``TimeHistory.dt``."""
+        dt = settings[STEP_SETTING]
+        return float(self.auto_time_step(scenario, settings)) if dt == "auto" else float(dt)
+
+    def auto_time_step(self, scenario: Scenario, settings: Mapping[str, Any]) -> float:
+        """The automatic step [s] for the scenario's physics (engines with a ``dt = "auto"`` default say how)."""
+        raise SettingsError(f"{self.name}: no automatic time step; give {STEP_SETTING} in seconds")
 
     def plan(self, scenario: Scenario, settings: dict) -> RunPlan | None:
         """Steps, state size, stored samples and memory of a run, before it starts; None: not estimated."""

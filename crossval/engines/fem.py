@@ -44,12 +44,12 @@ def check_mesh(engine: str, nodes_key: str, nodes: int) -> None:
 REFINEMENT_RATIO = 1.5
 
 
-def coarsened_levels(scenario, settings: dict, mesh_key: str, auto_step, ratio: float = REFINEMENT_RATIO,
+def coarsened_levels(settings: dict, mesh_key: str, dt: float, ratio: float = REFINEMENT_RATIO,
                      minimum: int = 2) -> list[tuple[dict, float]]:
-    """Three levels, finest = ``settings``: the mesh count divided by >= ``ratio`` (rounded down, so each realised
-    ratio is >= ``ratio``) twice, the step ``dt`` multiplied by the same realised ratios; relative spacings."""
+    """Three levels, finest = ``settings`` at the step ``dt``: the mesh count divided by >= ``ratio`` (rounded
+    down, so each realised ratio is >= ``ratio``) twice, the step multiplied by the same realised ratios; relative
+    spacings."""
     n = settings[mesh_key]
-    dt = auto_step(scenario) if settings["dt"] == "auto" else settings["dt"]
     counts = [n]
     for _ in range(2):
         counts.append(max(minimum, int(counts[-1] / ratio)))
@@ -97,8 +97,11 @@ class FemEngine(Engine):
         check_mesh(self.name, "n_elements", settings["n_elements"])
         super().validate(scenario, settings)
 
+    def auto_time_step(self, scenario, settings):
+        return auto_time_step(scenario)
+
     def plan(self, scenario, settings):
-        dt = auto_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
+        dt = self.time_step(scenario, settings)
         steps = scenario.drop.duration / dt
         unknowns = 2 * settings["n_elements"] + 1
         # the state history (2 x unknowns per step), the forces and the five channels are kept for every step
@@ -113,11 +116,10 @@ class FemEngine(Engine):
 
     def refinement_levels(self, scenario, settings):
         """16 -> 10 -> 6 elements (ratios >= 1.5) with the step coarsened by the same ratios."""
-        return coarsened_levels(scenario, settings, "n_elements", auto_time_step)
+        return coarsened_levels(settings, "n_elements", self.time_step(scenario, settings))
 
     def cost(self, scenario, settings):
-        dt = auto_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
-        return scenario.drop.duration / dt * (2 * settings["n_elements"] + 1)
+        return scenario.drop.duration / self.time_step(scenario, settings) * (2 * settings["n_elements"] + 1)
 
     def converged_settings(self, scenario) -> dict:
         """Settings of the studies' converged reference: 3x the default mesh, a quarter of the automatic step."""
@@ -126,7 +128,7 @@ class FemEngine(Engine):
     def _run(self, scenario, settings):
         from ..reference.fem import solve_fem
 
-        dt = auto_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
+        dt = self.time_step(scenario, settings)
         out = solve_fem(scenario, settings["n_elements"], dt, integrator=settings["integrator"],
                         profile_every=settings["profile_every"])
         return history(self.name, scenario, out, {"dt_used": float(out["time"][1] - out["time"][0])})

@@ -45,25 +45,25 @@ class FemNlEngine(Engine):
         check_mesh(self.name, "n_elements", settings["n_elements"])
         super().validate(scenario, settings)
 
-    def _step(self, scenario, settings) -> float:
-        return solver.auto_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
+    def auto_time_step(self, scenario, settings):
+        return solver.auto_time_step(scenario)
 
     def plan(self, scenario, settings):
-        dt = self._step(scenario, settings)
+        dt = self.time_step(scenario, settings)
         steps = scenario.drop.duration / dt
         unknowns = 4 * settings["n_elements"] + 1
         return RunPlan(steps, unknowns, steps, (steps + 1) * 8 * (3 * unknowns + 8), dt, dt)
 
     def cost(self, scenario, settings):
-        return scenario.drop.duration / self._step(scenario, settings) * (4 * settings["n_elements"] + 1)
+        return scenario.drop.duration / self.time_step(scenario, settings) * (4 * settings["n_elements"] + 1)
 
     def refinement_levels(self, scenario, settings):
-        return coarsened_levels(scenario, settings, "n_elements", solver.auto_time_step)
+        return coarsened_levels(settings, "n_elements", self.time_step(scenario, settings))
 
     def converged_settings(self, scenario) -> dict:
         """Twice the default mesh and half the automatic step."""
         return {"n_elements": 2 * solver.DEFAULT_ELEMENTS, "dt": solver.auto_time_step(scenario) / 2}
 
     def _run(self, scenario, settings):
-        out = solver.solve_fem_nl(scenario, settings["n_elements"], self._step(scenario, settings))
+        out = solver.solve_fem_nl(scenario, settings["n_elements"], self.time_step(scenario, settings))
         return history(self.name, scenario, out, {"dt_used": float(out["time"][1] - out["time"][0])})

@@ -284,9 +284,11 @@ class IfdmEngine(Engine):
                     f"{100 * tolerance.rel:.2f} %); lower dt", estimate, tolerance.rel))
         return out
 
+    def auto_time_step(self, scenario, settings):
+        return ifdm_time_step(scenario)
+
     def cost(self, scenario, settings):
-        dt = ifdm_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
-        return scenario.drop.duration / dt * (settings["n_segments"] + 1)
+        return scenario.drop.duration / self.time_step(scenario, settings) * (settings["n_segments"] + 1)
 
     def validate(self, scenario, settings):
         check_mesh(self.name, "n_segments", settings["n_segments"])
@@ -296,7 +298,7 @@ class IfdmEngine(Engine):
         super().validate(scenario, settings)
 
     def plan(self, scenario, settings):
-        dt = ifdm_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
+        dt = self.time_step(scenario, settings)
         steps = scenario.drop.duration / dt
         # six channels of every step, plus ~200 profile frames of the nodes
         return RunPlan(steps, settings["n_segments"] + 1, steps, (steps + 1) * 8 * 6, dt, dt)
@@ -304,7 +306,7 @@ class IfdmEngine(Engine):
     def _run(self, scenario, settings):
         from ..reference.ifdm import solve_ifdm
 
-        dt = ifdm_time_step(scenario) if settings["dt"] == "auto" else settings["dt"]
+        dt = self.time_step(scenario, settings)
         out = solve_ifdm(scenario, settings["n_segments"], dt,
                          main_body_method=settings["main_body_method"], profile_every=settings["profile_every"])
         if not settings["profile_every"]:  # solve_ifdm keeps ~200 profile samples regardless

@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import engines
 from ..compare import requirements
+from ..engines.base import STEP_SETTING
 from ..errors import CrossvalError
 from ..result import COMPARED, TimeHistory, jsonable, settings_text
 from ..scenario import Scenario
@@ -21,7 +22,6 @@ from .common import Reference, THRESHOLDS, engine_version, peak_errors, referenc
 
 #: setting names that count cells (refinement = a larger value) and that are time steps
 _COUNT_WORDS = ("element", "segment", "link", "node", "cell")
-_STEP_NAMES = ("dt", "step", "timestep", "time_step")
 
 @dataclass
 class LadderPoint:
@@ -132,7 +132,7 @@ def generic_ladder(engine: str, quick: bool = False) -> list[dict[str, Any]]:
     defaults = engines.get(engine).DEFAULTS
     counts = [k for k, v in defaults.items()
               if isinstance(v, int) and not isinstance(v, bool) and any(w in k for w in _COUNT_WORDS)]
-    steps = [k for k, v in defaults.items() if k in _STEP_NAMES and isinstance(v, float)]
+    steps = [k for k, v in defaults.items() if k == STEP_SETTING and isinstance(v, float)]
     ladder = []
     for key in counts[:1]:
         n = defaults[key]

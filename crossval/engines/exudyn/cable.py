@@ -104,11 +104,11 @@ class ExudynEngine(ExudynBase):
     LADDERS = {
         # ANCF cables with the root moment from the clamp's multiplier: accurate from 2 elements; the step sets
         # the generalized-alpha error of tip_rel_acc
-        "quick": [{"n_elements": 2}, {"n_elements": 4}, {"n_elements": 4, "step": 2e-5},
-                  {"n_elements": 8, "step": 2e-5}],
+        "quick": [{"n_elements": 2}, {"n_elements": 4}, {"n_elements": 4, "dt": 2e-5},
+                  {"n_elements": 8, "dt": 2e-5}],
         "full": [{"n_elements": n} for n in (2, 3, 4, 6, 12, 16)]
-        + [{"n_elements": 8, "step": h} for h in (4e-5, 2e-5, 1e-5, 2.5e-6, 1.25e-6)]
-        + [{"n_elements": n, "step": h} for n in (2, 4) for h in (4e-5, 2e-5)],
+        + [{"n_elements": 8, "dt": h} for h in (4e-5, 2e-5, 1e-5, 2.5e-6, 1.25e-6)]
+        + [{"n_elements": n, "dt": h} for n in (2, 4) for h in (4e-5, 2e-5)],
     }
     TOLERANCES = {"tip_rel_disp": Tolerance(0.001, 0.0, _TARGET.format(0.008)),
                   "tip_rel_acc": Tolerance(0.003, 0.0, _TARGET.format(0.10)),
@@ -129,7 +129,7 @@ class ExudynEngine(ExudynBase):
         check_finite(self.name, time, channels)
         return TimeHistory(
             time=time, channels=channels, engine=self.name, scenario=scenario.name,
-            settings={"step_used": step, "user_function_used": kind},
+            settings={"dt_used": step, "user_function_used": kind},
             notes=[f"{settings['n_elements']} ANCF cable elements, {settings['solver']} "
                    f"(rho_inf {settings['spectral_radius']:g}), h = {step:.3g} s, {kind} cushion user function, "
                    f"root stress from the clamp {settings['stress_method']}"],

@@ -37,8 +37,8 @@ SOLVERS = {
 IMPLICIT_SOLVERS = ("generalized-alpha", "trapezoidal-index2")
 #: the settings :class:`ExudynBase` checks, the same in every Exudyn engine
 SOLVER_SETTINGS = {
-    "step": Setting("auto", "time step [s], rounded to whole steps over the window; output at every step; auto: "
-                    "5e-6 s, held in mode-2 phase error outside the shipped drops' span (auto_step)"),
+    "dt": Setting("auto", "time step [s], rounded to whole steps over the window; output at every step; auto: "
+                  "5e-6 s, held in mode-2 phase error outside the shipped drops' span (auto_step)"),
     "solver": Setting("generalized-alpha", "generalized-alpha | trapezoidal-index2 (explicit ones refused)",
                       choices=tuple(SOLVERS)),
     "spectral_radius": Setting(1.0, "generalized-alpha rho_inf in (0, 1]; 1 = no numerical damping"),
@@ -51,7 +51,7 @@ MEASURED_STEP = 5e-6
 
 
 def auto_step(scenario: Scenario) -> float:
-    """``step = "auto"``: :data:`MEASURED_STEP` on every scenario whose mode-2 phase error over the impact and whose
+    """``dt = "auto"``: :data:`MEASURED_STEP` on every scenario whose mode-2 phase error over the impact and whose
     main-body period lie in the shipped drops' span (bit for bit: the measured defaults), else the step that holds
     them at the nearest shipped drop's (``crossval.engines.scaling.held_phase_step``): the docstrings' measured
     cause of the step error is mode 2's phase. Not a number tuned on the paper's drop: 5e-6 s does not resolve a
@@ -62,14 +62,9 @@ def auto_step(scenario: Scenario) -> float:
     return held_phase_step(MEASURED_STEP, scenario)
 
 
-def step_of(scenario: Scenario, settings: dict) -> float:
-    """The requested time step [s]: the ``step`` setting, or :func:`auto_step` for ``"auto"``."""
-    return auto_step(scenario) if settings["step"] == "auto" else settings["step"]
-
-
 class ExudynBase(Engine):
     """Availability, versions and the solver checks of every Exudyn-based engine (settings ``solver``,
-    ``spectral_radius``, ``step``)."""
+    ``spectral_radius``, ``dt``)."""
 
     def availability(self) -> tuple[bool, str]:
         if exudyn is None:
@@ -87,31 +82,30 @@ class ExudynBase(Engine):
                                 "generalized-alpha")
         if settings["spectral_radius"] > 1.0:
             raise SettingsError(f"{self.name}.spectral_radius: must be in (0, 1], got {settings['spectral_radius']}")
-        duration, step = scenario.drop.duration, step_of(scenario, settings)
+        duration, step = scenario.drop.duration, self.time_step(scenario, settings)
         if step > duration:
-            raise SettingsError(f"{self.name}.step: {step:g} s exceeds the window ({duration:g} s)")
+            raise SettingsError(f"{self.name}.dt: {step:g} s exceeds the window ({duration:g} s)")
         period = first_period_estimate(scenario)
         if step > period / MIN_STEPS_PER_BEAM_PERIOD:
-            raise SettingsError(f"{self.name}.step: {step:g} s does not resolve the first beam period "
+            raise SettingsError(f"{self.name}.dt: {step:g} s does not resolve the first beam period "
                                 f"({period * 1e3:.3g} ms); use <= {period / MIN_STEPS_PER_BEAM_PERIOD:.2g} s")
         super().validate(scenario, settings)  # the run plan against the step / memory limits
 
-    STEP_SETTING = "step"
     #: Newton's relative criterion (the residual over the step's first one), or None for Exudyn's own (1e-8). Newton
     #: stops on whichever of it and the absolute ``newton_tolerance`` is met first; the first residual is the whole
     #: system's, so an engine whose beam equations carry forces far below the main body's (``exudyn-gebeam``'s
     #: rotation coordinates) sets 0: the absolute tolerance alone, scaled to the scenario's forces, then decides
     NEWTON_RELATIVE_TOLERANCE: float | None = None
 
-    def time_step(self, scenario: Scenario, settings: dict) -> float:
-        """The requested step [s] (``step``, or :func:`auto_step` for ``"auto"``), before rounding to whole steps."""
-        return step_of(scenario, settings)
+    def auto_time_step(self, scenario: Scenario, settings: dict) -> float:
+        """:func:`auto_step` (a run rounds the step to whole steps over the window)."""
+        return auto_step(scenario)
 
     def plan(self, scenario: Scenario, settings: dict):
         """Every step is stored (sensors at the step): ~5 sensors x 5 columns of float64 per step."""
         from ..base import RunPlan
 
-        step = step_of(scenario, settings)
+        step = self.time_step(scenario, settings)
         steps = scenario.drop.duration / step
         unknowns = 4 * (settings.get("n_elements", settings.get("n_modes", 8)) + 1)
         return RunPlan(steps, unknowns, steps, (steps + 1) * 8 * 25, step, step)

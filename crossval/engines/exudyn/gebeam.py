@@ -231,10 +231,10 @@ class ExudynGebeamEngine(ExudynBase):
     LADDERS = {
         # quadratic Reissner elements with the clamp multiplier: the peaks are mesh-converged from ~4 elements; the
         # step sets generalized-alpha's error of tip_rel_acc; linear elements converge like n^-2
-        "quick": [{"n_elements": 2}, {"n_elements": 4}, {"n_elements": 4, "step": 2e-5},
-                  {"n_elements": 8, "step": 2e-5}, {"n_elements": 8, "step": 1e-5}],
+        "quick": [{"n_elements": 2}, {"n_elements": 4}, {"n_elements": 4, "dt": 2e-5},
+                  {"n_elements": 8, "dt": 2e-5}, {"n_elements": 8, "dt": 1e-5}],
         "full": [{"n_elements": n} for n in (2, 3, 4, 6, 12, 16)]
-        + [{"n_elements": 8, "step": h} for h in (4e-5, 2e-5, 1e-5, 2.5e-6, 1.25e-6)]
+        + [{"n_elements": 8, "dt": h} for h in (4e-5, 2e-5, 1e-5, 2.5e-6, 1.25e-6)]
         + [{"element": "linear", "n_elements": n} for n in (8, 16, 32)],
     }
     TOLERANCES = {
@@ -262,7 +262,7 @@ class ExudynGebeamEngine(ExudynBase):
         check_finite(self.name, time, channels)
         return TimeHistory(
             time=time, channels=channels, engine=self.name, scenario=scenario.name,
-            settings={"step_used": step, "user_function_used": kind},
+            settings={"dt_used": step, "user_function_used": kind},
             notes=[f"{settings['n_elements']} {settings['element']} Reissner beam elements ({settings['shear']} shear, "
                    f"rotary inertia {'on' if settings['rotary_inertia'] else 'off'}), {settings['solver']} "
                    f"(rho_inf {settings['spectral_radius']:g}), h = {step:.3g} s, {kind} cushion user function, "

@@ -190,9 +190,9 @@ class ExudynModalEngine(ExudynBase):
     }
     LADDERS = {
         # the modal truncation (n_modes) sets the stress; the step sets tip_rel_acc; the FE mesh of the modes is fem's
-        "quick": [{"n_modes": n} for n in (1, 2, 3)] + [{"n_modes": 4, "step": 1e-5}, {"n_modes": 8}],
+        "quick": [{"n_modes": n} for n in (1, 2, 3)] + [{"n_modes": 4, "dt": 1e-5}, {"n_modes": 8}],
         "full": [{"n_modes": n} for n in (1, 2, 3, 6, 8, 12)]
-        + [{"step": h} for h in (2e-5, 1e-5, 2.5e-6)] + [{"fe_elements": 32}],
+        + [{"dt": h} for h in (2e-5, 1e-5, 2.5e-6)] + [{"fe_elements": 32}],
     }
     TOLERANCES = {
         "tip_rel_disp": Tolerance(0.001, 0.0, _TARGET.format("0.0004 %")),
@@ -224,7 +224,7 @@ class ExudynModalEngine(ExudynBase):
         top = math.sqrt(model.basis.omega2[-1]) / (2 * math.pi)
         return TimeHistory(
             time=time, channels=channels, engine=self.name, scenario=scenario.name,
-            settings={"step_used": step, "user_function_used": kind, "highest_mode_hz": top},
+            settings={"dt_used": step, "user_function_used": kind, "highest_mode_hz": top},
             notes=[f"ObjectFFRFreducedOrder with {settings['n_modes']} clamped modes (up to {top:.0f} Hz) of "
                    f"{settings['fe_elements']} Hermite elements, {settings['stress_recovery']} stress recovery, "
                    f"{settings['solver']} (rho_inf {settings['spectral_radius']:g}), h = {step:.3g} s, "

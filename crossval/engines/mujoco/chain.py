@@ -73,7 +73,7 @@ from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, 
                      cushion_callback, cushion_installed, main_body_factor, mujoco, pulse_force, python_callback,
                      time_steps, verify_cushion)
 
-#: ``timestep = "auto"``: this fraction of the chain's explicit limit; halving or quartering the step moved the
+#: ``dt = "auto"``: this fraction of the chain's explicit limit; halving or quartering the step moved the
 #: peaks by < 0.08 % (N = 10, all scenarios), the chain's spatial error dominates
 AUTO_STEP_FRACTION = 0.75
 STIFFNESS_RULES = ("naive", "half-root", "f1-matched", "f1f2-matched")
@@ -194,15 +194,17 @@ def chain_spec(beam, links: int, rotary_inertia: bool, calibration: Calibration,
     return spec
 
 
+def auto_step(scenario: Scenario, settings: dict) -> float:
+    """``dt = "auto"``: ``AUTO_STEP_FRACTION`` of the chain's explicit stability limit."""
+    highest = _highest_frequency(scenario.beam, settings["links"], settings["rotary_inertia"],
+                                 _calibration(scenario, settings))
+    return AUTO_STEP_FRACTION * STABILITY_LIMIT["euler"] / (2 * math.pi * highest)
+
+
 def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
-    """(step [s], steps per sample, number of samples): the step is the setting (or, for ``"auto"``,
-    ``AUTO_STEP_FRACTION`` of the chain's explicit limit) shortened so whole samples end on the window."""
-    if settings["timestep"] == "auto":
-        highest = _highest_frequency(scenario.beam, settings["links"], settings["rotary_inertia"],
-                                     _calibration(scenario, settings))
-        target = AUTO_STEP_FRACTION * STABILITY_LIMIT["euler"] / (2 * math.pi * highest)
-    else:
-        target = float(settings["timestep"])
+    """(step [s], steps per sample, number of samples): the requested step (``Engine.time_step``: the ``dt``
+    setting or :func:`auto_step`) shortened so whole samples end on the window."""
+    target = MujocoEngine().time_step(scenario, settings)
     from .common import sample_period  # "auto": held in samples per period (common.sample_period)
 
     every = max(1, int(round(sample_period(scenario, settings) / target)))
@@ -411,17 +413,17 @@ class MujocoEngine(MujocoBase):
         "rotary_inertia": Setting(False, "add rho I h (Rayleigh, not Euler-Bernoulli); the f1/f1f2 rules "
                                          "recalibrate it away"),
         "integrator": Setting("euler", "MuJoCo integrator: " + " | ".join(INTEGRATORS), choices=tuple(INTEGRATORS)),
-        "timestep": Setting("auto", "[s], or auto: 0.75 of the explicit stability limit"),
+        "dt": Setting("auto", "time step [s], or auto: 0.75 of the explicit stability limit"),
         "sample_period": Setting("auto", "output sampling [s], rounded to whole steps; auto: 1e-5 s, held in "
                                  "samples per period outside the shipped drops' periods"),
         "callback": Setting("fastest", "cushion callback: fastest (c if it builds, else python) | c | python",
                             choices=("fastest", "c", "python")),
     }
     LADDERS = {
-        # timestep "auto" follows the chain's explicit stability limit (~1/N^2): links set the cost
+        # dt "auto" follows the chain's explicit stability limit (~1/N^2): links set the cost
         "quick": [{"links": n} for n in (4, 6, 14)],
         "full": [{"links": n} for n in (4, 5, 6, 8, 12, 14, 20)]
-        + [{"links": 10, "timestep": h} for h in (2e-6, 1e-6, 5e-7)],
+        + [{"links": 10, "dt": h} for h in (2e-6, 1e-6, 5e-7)],
     }
     TOLERANCES = {"tip_rel_disp": Tolerance(0.003, 0.0, _TARGET.format(0.10)),
                   "tip_rel_acc": Tolerance(0.005, 0.0, _TARGET.format(0.10)),
@@ -455,17 +457,18 @@ class MujocoEngine(MujocoBase):
         if period > longest:
             raise SettingsError(f"{self.name}.sample_period: {period:g} s leaves fewer than "
                                 f"{MIN_SAMPLES} samples in the {scenario.drop.duration:g} s window; use <= {longest:.3g} s")
-        auto = settings["timestep"] == "auto"
-        requested = step_plan(scenario, settings)[0] if auto else settings["timestep"]
+        auto = settings["dt"] == "auto"
+        requested = step_plan(scenario, settings)[0] if auto else settings["dt"]
         limit, frequency, what = stability_limit(scenario, settings)
         if requested >= limit:
             raise SettingsError(
-                f"mujoco.timestep = {requested:.3g} s is unstable for integrator '{settings['integrator']}' with "
+                f"mujoco.dt = {requested:.3g} s is unstable for integrator '{settings['integrator']}' with "
                 f"{settings['links']} links: the stability limit is {limit:.3g} s ({what} {frequency:.4g} Hz); "
                 "lower the step, use fewer links or integrator 'discrete'")
         super().validate(scenario, settings)  # the run plan against the step / memory / sample limits
 
-    STEP_SETTING = "timestep"
+    def auto_time_step(self, scenario: Scenario, settings: dict) -> float:
+        return auto_step(scenario, settings)
 
     def plan(self, scenario: Scenario, settings: dict):
         """Steps of the (possibly automatic) step, and the samples kept: qpos, qvel, qacc and 3 more per sample."""
@@ -498,7 +501,7 @@ class MujocoEngine(MujocoBase):
         return TimeHistory(
             time=raw["time"], channels=_channels(scenario, raw), engine=self.name, scenario=scenario.name,
             settings={"stiffness_scale": calibration.scale, "mode_corrections": list(calibration.tendon_stiffness),
-                      "timestep_used": model.opt.timestep, "callback_used": kind},
+                      "dt_used": model.opt.timestep, "callback_used": kind},
             notes=[f"{settings['links']} links, stiffness rule {calibration.rule} (scale {calibration.scale:.6f}), "
                    f"integrator {settings['integrator']}, h = {model.opt.timestep:.3g} s, {kind} cushion callback"],
         )

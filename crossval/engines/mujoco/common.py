@@ -534,7 +534,7 @@ class DivergenceWatch:
         if any(w.number for w in self._warnings):
             said = f": {self.messages[0].strip()}" if self.messages else ""
             raise EngineFailure(f"{engine}: diverged after t = {time_s:.6g} s (MuJoCo's bad qpos/qvel/qacc "
-                                f"warning{said}; it reset the state); lower the timestep")
+                                f"warning{said}; it reset the state); lower the time step (dt)")
 
 
 def time_steps(model, variants: dict, steps: int = 5000, repeats: int = 7) -> dict[str, float]:

@@ -38,7 +38,7 @@ also damp the beam modes: see ``FLEX_INTEGRATORS``).  The stable step of semi-im
 ``2 / omega_max``, with ``omega_max`` from the cable's M and tangent K (main body fixed): the axial edges set it
 below N ~ 33 (``omega ~ 2 c / h``, ``c = sqrt(E / rho)``), the bending above (``~ 2 r c / h^2``): 2.0e-6 s at
 N = 10, 9.9e-7 s at 20, 4.1e-7 s at 40 (baseline).  Measured: 0.98 of it runs, 1.02 diverges (N = 10 and 20);
-``timestep = "auto"`` takes 0.9 of it (stable up to 0.97 on ``large_deflection`` and ``cushion_e_1000``); 1/2 and
+``dt = "auto"`` takes 0.9 of it (stable up to 0.97 on ``large_deflection`` and ``cushion_e_1000``); 1/2 and
 1/4 of the auto step move the peaks by < 0.001 %: the step is set by stability, the error is the spatial
 discretisation.
 
@@ -106,7 +106,7 @@ from .chain import cushion_frequency
 from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
                      cushion_callback, cushion_installed, main_body_factor, mujoco, time_steps, verify_cushion)
 
-#: ``timestep = "auto"``: this fraction of the explicit stability limit (highest frequency of the flex)
+#: ``dt = "auto"``: this fraction of the explicit stability limit (highest frequency of the flex)
 AUTO_STEP_FRACTION = 0.9
 #: length of the pinned ghost edge behind the clamp, per segment length: it makes the clamp vertex a bending
 #: vertex with MuJoCo's coefficient EI / (g + h) on the squared curvature binormal, i.e. a root spring
@@ -324,10 +324,7 @@ def damped_step_limit(omega: float, beta: float, integrator: str) -> float:
 def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
     """(step [s], steps per sample, samples): ``AUTO_STEP_FRACTION`` of the explicit limit for ``"auto"``, shortened
     so whole samples end on the window."""
-    if settings["timestep"] == "auto":
-        target = AUTO_STEP_FRACTION * stability_limit(scenario, settings)[0]
-    else:
-        target = float(settings["timestep"])
+    target = FlexEngine().time_step(scenario, settings)
     from .common import sample_period  # "auto": held in samples per period (common.sample_period)
 
     every = max(1, int(round(sample_period(scenario, settings) / target)))
@@ -415,7 +412,7 @@ class FlexEngine(MujocoBase):
         "axial": Setting("elastic", "elastic: edge springs EA/h (extensible, large rotation) | none: vertices move "
                                     "only in the drop direction (small rotation)", choices=AXIAL),
         "integrator": Setting("euler", "MuJoCo integrator: " + " | ".join(FLEX_INTEGRATORS), choices=FLEX_INTEGRATORS),
-        "timestep": Setting("auto", "[s], or auto: 0.9 of the explicit stability limit (beam damping included)"),
+        "dt": Setting("auto", "time step [s], or auto: 0.9 of the explicit stability limit (beam damping included)"),
         "sample_period": Setting("auto", "output sampling [s], rounded to whole steps; auto: 1e-5 s, held in "
                                  "samples per period outside the shipped drops' periods"),
         "callback": Setting("fastest", "cushion callback: fastest (c if it builds, else python) | c | python",
@@ -441,11 +438,11 @@ class FlexEngine(MujocoBase):
         a run over the step / memory / sample limits (beam damping can shorten the automatic step ~20-fold)."""
         if mujoco is None:
             return
-        if settings["timestep"] != "auto":
+        if settings["dt"] != "auto":
             limit, frequency, what = stability_limit(scenario, settings)
-            if settings["timestep"] >= limit:
+            if settings["dt"] >= limit:
                 raise SettingsError(
-                    f"mujoco-flex.timestep = {settings['timestep']:.3g} s is unstable for integrator "
+                    f"mujoco-flex.dt = {settings['dt']:.3g} s is unstable for integrator "
                     f"'{settings['integrator']}' with {settings['segments']} segments: the stability limit is "
                     f"{limit:.3g} s ({what} {frequency:.4g} Hz); lower the step or use fewer segments")
         else:
@@ -469,7 +466,9 @@ class FlexEngine(MujocoBase):
             f"the limit {LIMITS['steps']:.3g}; raise --max-steps, or use fewer mujoco-flex.segments (the damped "
             f"step grows like segments^-4)")
 
-    STEP_SETTING = "timestep"
+    def auto_time_step(self, scenario: Scenario, settings: dict) -> float:
+        """``AUTO_STEP_FRACTION`` of the explicit stability limit (beam damping included)."""
+        return AUTO_STEP_FRACTION * stability_limit(scenario, settings)[0]
 
     def plan(self, scenario: Scenario, settings: dict):
         """Steps of the (possibly automatic) step, and the samples kept (six raw arrays, five channels)."""
@@ -499,7 +498,7 @@ class FlexEngine(MujocoBase):
         check_curve_range(scenario, raw["y1"])  # beyond a curve's end the callback went on linearly: fail it now
         return TimeHistory(
             time=raw["time"], channels=_channels(scenario, raw), engine=self.name, scenario=scenario.name,
-            settings={"timestep_used": model.opt.timestep, "callback_used": kind},
+            settings={"dt_used": model.opt.timestep, "callback_used": kind},
             notes=[f"{settings['segments']} flex segments, axial {settings['axial']}, integrator "
                    f"{settings['integrator']}, h = {model.opt.timestep:.3g} s, {kind} cushion callback"],
         )

@@ -59,7 +59,7 @@ class NativeEngine(MujocoEngine):
         return TimeHistory(
             time=raw["time"], channels=_channels(scenario, raw), engine=self.name, scenario=scenario.name,
             settings={"stiffness_scale": calibration.scale, "mode_corrections": list(calibration.tendon_stiffness),
-                      "timestep_used": model.opt.timestep},
+                      "dt_used": model.opt.timestep},
             notes=[f"{settings['links']} links, stiffness rule {calibration.rule} (scale {calibration.scale:.6f}), "
                    f"integrator {settings['integrator']}, h = {model.opt.timestep:.3g} s, cushion as MuJoCo's "
                    f"polynomial {'tendon' if scenario.cushion.contact == 'unilateral' else 'joint'} spring"],

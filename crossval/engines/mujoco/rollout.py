@@ -300,7 +300,7 @@ def _roll_block(pool, datas, members: list[tuple[Scenario, _Model]], names, exac
     for i, (scn, built) in enumerate(members):
         if i in failed:
             out.append(f"EngineFailure: {ENGINE}: diverged after t = {failed[i]:.6g} s (MuJoCo's bad qpos/qvel/qacc "
-                       f"warning{said}; it reset the state); lower the timestep")
+                       f"warning{said}; it reset the state); lower the time step (dt)")
             continue
         try:
             out.append(_member_peaks(built, scn, samples[i], sensors[i], names, exact_data))
@@ -395,7 +395,7 @@ def rollout_peaks(scenarios: Sequence[Scenario], settings: Mapping[str, Any] | N
         for c, name in enumerate(names):
             peak = result.peak(name)
             value[i, c], when[i, c] = peak.value, peak.time
-        used[i] = result.settings.get("timestep_used", math.nan)
+        used[i] = result.settings.get("dt_used", math.nan)
     return {"channels": names, "value": value, "time": when, "dt_used": used, "error": errors, "method": methods}
 
 
