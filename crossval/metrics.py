@@ -347,6 +347,17 @@ def _backtrack(step: np.ndarray, i: int, j: int, band: int) -> tuple[np.ndarray,
     return np.array(path_i[::-1]), np.array(path_j[::-1])
 
 
+def zero_crossings(time_s: np.ndarray, y: np.ndarray) -> tuple[list, list]:
+    """(upward, downward) crossings of y = 0 after the first contact at t = 0 (the main body's y1, downward
+    positive: an upward crossing is a lift-off, a downward one a landing)."""
+    inside = y > 0
+    inside[0] = True  # y1(0) = 0 is the contact itself, not a landing
+    change = np.flatnonzero(inside[1:] != inside[:-1])
+    up = [float(time_s[i + 1]) for i in change if inside[i]]
+    down = [float(time_s[i + 1]) for i in change if not inside[i]]
+    return up, down
+
+
 # --------------------------------------------------------------------------------------------- tolerance
 
 @dataclass(frozen=True)

@@ -45,3 +45,25 @@ def test_a_planted_upward_import_breaks_them(tmp_path, module, planted):
     proc = _lint(tmp_path)
     assert proc.returncode == 1, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "BROKEN" in proc.stdout and module.replace("/", ".").removesuffix(".py") in proc.stdout
+
+
+def test_no_study_report_or_command_branches_on_an_engine_name():
+    """What an engine can do is asked of it (its capabilities, ``batchable``, ``run_batch``), never read off its
+    name: no comparison with a registered engine's name in the layers above the engines."""
+    import ast
+
+    from crossval import engines
+
+    names = set(engines.names())
+    found = []
+    for path in [*(ROOT / "crossval" / "studies").glob("*.py"), *(ROOT / "crossval" / "report").glob("*.py"),
+                 ROOT / "crossval" / "pipeline.py", ROOT / "crossval" / "cli.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Compare) and any(isinstance(op, (ast.Eq, ast.NotEq, ast.In, ast.NotIn))
+                                                     for op in node.ops):
+                for side in [node.left, *node.comparators]:
+                    literals = [side] if isinstance(side, ast.Constant) else \
+                        list(side.elts) if isinstance(side, (ast.Tuple, ast.List, ast.Set)) else []
+                    if any(isinstance(c, ast.Constant) and c.value in names for c in literals):
+                        found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert found == []

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from crossval import scenario
+from crossval import engines, scenario
+from crossval.engines import fem_batch
 from crossval.engines.fem import auto_time_step
 from crossval.reference import fem, modes
 from crossval.studies import batch
@@ -95,14 +96,14 @@ def test_ladder_steps_are_at_least_as_fine_as_the_automatic_step(baseline):
     scenarios = [baseline.with_overrides(o) for o in ({}, {"beam.tip_mass": 0.0}, {"drop.height": 2.0},
                                                        {"cushion.e": 1e9})]
     auto = np.array([auto_time_step(s) for s in scenarios])
-    ladder = batch.batch_time_steps(scenarios)
+    ladder = fem_batch.batch_time_steps(scenarios)
     counts = baseline.drop.duration / ladder
     assert np.all(ladder <= auto) and np.all(ladder > auto * (1 - 64 / counts))
-    assert np.allclose(counts, np.round(counts / batch.STEP_QUANTUM) * batch.STEP_QUANTUM, rtol=0, atol=1e-6)
-    assert np.array_equal(batch.batch_time_steps(scenarios, quantum=None), auto)
-    f1 = batch.first_bending_frequency([s.beam for s in scenarios])
+    assert np.allclose(counts, np.round(counts / fem_batch.STEP_QUANTUM) * fem_batch.STEP_QUANTUM, rtol=0, atol=1e-6)
+    assert np.array_equal(fem_batch.batch_time_steps(scenarios, quantum=None), auto)
+    f1 = modes.first_bending_frequency_batch([s.beam for s in scenarios])
     assert np.allclose(f1, [modes.analytic_frequencies(s.beam, 1)[0] for s in scenarios], rtol=1e-13, atol=0)
-    f_main = batch.main_body_frequency(scenarios)
+    f_main = modes.main_body_frequency_batch(scenarios)
     assert np.allclose(f_main, [modes.main_body_frequencies(s)["exact_hz"] for s in scenarios], rtol=1e-13, atol=0)
 
 
@@ -118,5 +119,6 @@ def test_sweep_cases_in_batches_match_run_case():
         for channel, (value, when) in reference["peaks"].items():
             assert record["peaks"][channel][0] == pytest.approx(value, rel=1e-12, abs=0)
             assert record["peaks"][channel][1] == when
-    stress = batch.peak_root_stress_batch([scenario.load("hao_chen_2015", {"drop.height": 0.4})], settings)
-    assert stress[0] == pytest.approx(abs(records[0]["peaks"]["root_stress"][0]), rel=1e-12, abs=0)
+    out = engines.get("fem").run_batch([scenario.load("hao_chen_2015", {"drop.height": 0.4})], settings,
+                                       ("root_stress",))
+    assert abs(out["value"][0, 0]) == pytest.approx(abs(records[0]["peaks"]["root_stress"][0]), rel=1e-12, abs=0)

@@ -1,7 +1,7 @@
 """Twin paths of fem: the batched fem against single runs of the same scenario at the same step.
 
 The batched fem (``crossval.reference.fem.solve_fem_batch`` / ``fem_batch_peaks``: the *chunked* path for members
-that share system and step, the *elementwise* path for the others; ``crossval.studies.batch.run_members`` on top,
+that share system and step, the *elementwise* path for the others; ``FemEngine.run_batch`` on top,
 which sweeps, the damage map and the critical-value bisections use) promises each member what ``solve_fem`` gives
 it, to round-off.  A member it does not model (:func:`fem.batch_supported`: a prescribed pulse, a measured curve,
 a viscous cushion, beam damping) it must say so and run alone through ``solve_fem``, not compute something else.
@@ -35,7 +35,6 @@ import twin_scenarios
 from crossval import engines, scenario
 from crossval.engines.fem import auto_time_step
 from crossval.reference import fem
-from crossval.studies import batch
 
 TWIN = 1e-9
 DEFAULT_ELEMENTS = int(engines.get("fem").SETTINGS["n_elements"].default)
@@ -170,12 +169,12 @@ def test_foam_product_is_refused_and_its_cubic_core_batched(n_elements, steps):
 @pytest.mark.parametrize("names", [[n for n in SHIPPED if n not in LONG],
                                    pytest.param(SHIPPED, marks=pytest.mark.slow)])
 def test_run_members_gives_each_shipped_scenario_the_engine_run(names):
-    """The sweeps' entry (``studies.batch.run_members``, every member at fem's exact step) against
+    """The studies' entry (``FemEngine.run_batch``, every member at fem's exact step) against
     ``FemEngine.run`` at its defaults, refused features run by the engine: the same peaks and steps (the long
     windows with -m slow: a pooled block steps to its longest member's end)."""
     from conftest import default_run
 
-    out = batch.run_members([scenario.load(n) for n in names])
+    out = engines.get("fem").run_batch([scenario.load(n) for n in names])
     for i, name in enumerate(names):
         assert out["error"][i] == "", (name, out["error"][i])
         result = default_run("fem", name)
@@ -186,9 +185,9 @@ def test_run_members_gives_each_shipped_scenario_the_engine_run(names):
 
 
 def test_a_prescribed_pulse_goes_to_the_engine_in_the_studies_batch():
-    """``fem_peaks_batch`` (the studies' batch) does not put a pulse through the batched scheme: the engine runs it."""
+    """``FemEngine.run_batch`` does not put a pulse through the batched scheme: the engine runs it."""
     scn = scenario.load("shock_half_sine")
-    out = batch.fem_peaks_batch([scn])
+    out = engines.get("fem").run_batch([scn])
     result = engines.get("fem").run(scn)
     assert out["error"] == [""]
     for c, channel in enumerate(out["channels"]):

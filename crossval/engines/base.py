@@ -21,14 +21,14 @@ import difflib
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError
-from ..metrics import Tolerance
+from ..metrics import Tolerance, zero_crossings
 from ..reference.limits import check_representable
-from ..result import CHANNELS, TimeHistory
+from ..result import CHANNELS, TimeHistory, jsonable
 from ..scenario import Scenario
 from ..shock import half_sine
 
@@ -303,6 +303,33 @@ class Engine:
         return dataclasses.replace(result, settings={**settings, **result.settings},
                                    versions={**self.versions(), **result.versions}, wall_time_s=wall)
 
+    # ------------------------------------------------------------------------------------------ batches
+    def batchable(self, settings: Mapping[str, Any]) -> bool:
+        """Whether :meth:`run_batch` runs drops at these settings faster than one after another (a study then
+        hands it many at once); False by default."""
+        return False
+
+    def shared_steps(self, scenarios: Sequence[Scenario], settings: Mapping[str, Any],
+                     quantum: int | None) -> np.ndarray | None:
+        """Steps [s] the members of a batch may share, the window cut into a multiple of ``quantum`` steps, each
+        at least as fine as the member's own (fewer distinct systems for a batched scheme); None (the default, and
+        for ``quantum=None``): each member at its own step."""
+        return None
+
+    def run_batch(self, scenarios: Sequence[Scenario], settings: Mapping[str, Any] | None = None,
+                  channels: Sequence[str] | None = None, step_quantum: int | None = None) -> dict:
+        """The peaks of many drops, each as :meth:`run` gives it, refusals and failures included: one member's
+        does not stop the others (the protocol every study uses; an engine with a batched scheme overrides it).
+
+        Returns ``channels``; ``value`` and ``time`` (members x channels: each signed peak and its time);
+        ``dt_used``; ``rebound_time`` (when the main body first lifts off, inf if never; NaN unless ``main_disp``
+        is a channel); ``error`` (one string per member, "" if it ran) and ``settings`` (each member's resolved
+        settings with what the run reported, {} where it failed). ``step_quantum``: see :meth:`shared_steps`.
+        By default one run after another (:func:`one_by_one`)."""
+        scenarios = list(scenarios)
+        steps = self.shared_steps(scenarios, dict(settings or {}), step_quantum) if step_quantum else None
+        return one_by_one(self, scenarios, settings, channels, steps)
+
     def modes(self, scenario: Scenario, overrides: Mapping[str, Any] | None = None, count: int = 5) -> np.ndarray:
         """Natural bending frequencies [Hz] of the clamped critical component (main body fixed)."""
         ok, reason = self.availability()
@@ -345,6 +372,35 @@ class Engine:
 
     def _modes(self, scenario: Scenario, settings: dict, count: int) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+
+def one_by_one(engine: Engine, scenarios: Sequence[Scenario], settings: Mapping[str, Any] | None = None,
+               channels: Sequence[str] | None = None, steps: Sequence[float] | None = None) -> dict:
+    """:meth:`Engine.run_batch`'s result by one :meth:`Engine.run` per member (at ``steps[i]`` where given)."""
+    names = list(channels or engine.CAPABILITIES.channels)
+    count = len(scenarios)
+    value, when = np.full((count, len(names)), np.nan), np.full((count, len(names)), np.nan)
+    used, rebound = np.full(count, np.nan), np.full(count, np.nan)
+    errors, used_settings = [""] * count, [{} for _ in range(count)]
+    for i, scn in enumerate(scenarios):
+        run_settings = dict(settings or {})
+        if steps is not None:
+            run_settings[STEP_SETTING] = float(steps[i])
+        try:
+            result = engine.run(scn, run_settings)
+        except Exception as exc:  # one drop failing does not stop the others
+            errors[i] = f"{type(exc).__name__}: {exc}"
+            continue
+        for c, name in enumerate(names):
+            peak = result.peak(name)
+            value[i, c], when[i, c] = peak.value, peak.time
+        used[i] = result.dt
+        used_settings[i] = jsonable(dict(result.settings))
+        if "main_disp" in names:
+            ups, _ = zero_crossings(result.time, result["main_disp"])
+            rebound[i] = ups[0] if ups else math.inf
+    return {"channels": names, "value": value, "time": when, "dt_used": used, "rebound_time": rebound,
+            "error": errors, "settings": used_settings}
 
 
 #: main-body channels are not verdicts; their comparison is shown for information with this band

@@ -114,6 +114,23 @@ class FemEngine(Engine):
     #: falling systematically at 3e-7 - 7e-7 (root stress of 5 and 20 T1 pulses: 3.8e-7 at both 16 and 10 elements)
     PEAK_REL_FLOOR = 1e-6
 
+    def batchable(self, settings):
+        from .fem_batch import batchable
+
+        return batchable(settings)
+
+    def shared_steps(self, scenarios, settings, quantum):
+        from .fem_batch import batch_time_steps
+
+        return None if quantum is None else batch_time_steps(scenarios, settings.get("dt", "auto"), quantum)
+
+    def run_batch(self, scenarios, settings=None, channels=None, step_quantum=None):
+        """The batched scheme (``crossval.engines.fem_batch``): the members that share a system through one
+        vectorised recursion, at exactly fem's step (or the ``step_quantum`` ladder), the others one by one."""
+        from .fem_batch import run_batch
+
+        return run_batch(self, scenarios, settings, channels, step_quantum)
+
     def refinement_levels(self, scenario, settings):
         """16 -> 10 -> 6 elements (ratios >= 1.5) with the step coarsened by the same ratios."""
         return coarsened_levels(settings, "n_elements", self.time_step(scenario, settings))

@@ -27,7 +27,7 @@ CRASH_FAILURE = "the worker process died while running this case (a crash, out o
 #: a local pool of more processes per core than this is refused: they would only fight over the cores
 MAX_WORKERS_PER_CORE = 8
 #: what the fork server imports once for every worker it forks (the drops' engines and the batched scheme)
-PRELOAD = ("crossval.studies", "crossval.studies.batch", "crossval.engines.fem")
+PRELOAD = ("crossval.studies", "crossval.studies.batch", "crossval.engines.fem", "crossval.engines.fem_batch")
 
 
 def one_line(text) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Sequence
 
 import numpy as np
 from scipy import integrate, linalg, optimize
@@ -16,9 +17,12 @@ PAPER_TABLE3_HZ = (195.63, 1967.7, 6144.4, 12689.0, 21613.0)
 PAPER_TABLE2_HZ = {72: 14.32, 216: 18.55, 500: 22.72, 1000: 26.91}
 
 
-def frequency_equation(b: float, mu: float) -> float:
-    """Clamped-free beam with tip mass, divided by cosh b to stay finite: zero at the eigenvalues b."""
-    return 1.0 / math.cosh(b) + math.cos(b) + mu * b * (math.cos(b) * math.tanh(b) - math.sin(b))
+def frequency_equation(b, mu):
+    """Clamped-free beam with tip mass, divided by cosh b to stay finite: zero at the eigenvalues b (numbers, or
+    arrays that broadcast: the batched drops' bisection, :func:`first_bending_frequency_batch`)."""
+    if isinstance(b, float) and isinstance(mu, float):  # the scalar root search: math, as fast as it gets
+        return 1.0 / math.cosh(b) + math.cos(b) + mu * b * (math.cos(b) * math.tanh(b) - math.sin(b))
+    return 1.0 / np.cosh(b) + np.cos(b) + mu * b * (np.cos(b) * np.tanh(b) - np.sin(b))
 
 
 def analytic_frequencies(beam, count: int = 5) -> np.ndarray:
@@ -101,6 +105,48 @@ def main_body_frequencies(scenario) -> dict[str, float]:
         "harmonic_balance_hz": duffing_frequency_harmonic_balance(*args),
         "amplitude_m": duffing_amplitude(*args),
     }
+
+
+#: the Gauss-Legendre rule of :func:`main_body_frequency_batch` (the period integrand is smooth: exact to round-off)
+_GAUSS = np.polynomial.legendre.leggauss(48)
+
+
+def first_bending_frequency_batch(beams: Sequence) -> np.ndarray:
+    """f1 [Hz] of many clamped-free beams with tip masses at once (the batched drops' automatic steps): the first
+    root of :func:`frequency_equation` by a vectorised bisection to round-off, the root of
+    :func:`analytic_frequencies` ``(beam, 1)`` (within 1e-13)."""
+    mu = np.array([b.tip_mass / b.beam_mass for b in beams], float)
+    lo, hi = np.full(mu.shape, 1e-3), np.full(mu.shape, 1.8751040687119611)  # the mu = 0 root bounds the first
+    hi = hi * (1 + 1e-12)
+
+    # each pass halves the bracket until its ends are adjacent doubles (then hi - lo = ulp(hi) <= 2.2e-16 hi passes
+    # the test): from [1e-3, 1.88] that is at most log2(1.88 / (4e-16 * 1e-3)) < 63 passes, so 200 is never reached
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        below = frequency_equation(mid, mu) > 0
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        if np.all(hi - lo <= 4e-16 * hi):
+            break
+    b = 0.5 * (lo + hi)
+    stiff = np.array([math.sqrt(x.bending_stiffness / x.mass_per_length) / x.length**2 for x in beams])
+    return b**2 * stiff / (2 * math.pi)
+
+
+def main_body_frequency_batch(scenarios: Sequence) -> np.ndarray:
+    """Exact Duffing frequency [Hz] of many drops at once (:func:`main_body_frequencies` ``["exact_hz"]``,
+    vectorised: 48-point Gauss-Legendre on the same smooth integrand as :func:`duffing_period_exact`, exact to
+    round-off)."""
+    m = np.array([s.main_body.mass for s in scenarios], float)
+    k0 = np.array([s.cushion.k0 for s in scenarios], float)
+    e = np.array([s.cushion.e for s in scenarios], float)
+    v = np.array([s.drop.impact_velocity for s in scenarios], float)
+    energy = 0.5 * m * v**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a2 = np.where(e > 0, (-k0 / 2 + np.sqrt(k0**2 / 4 + e * energy)) / (e / 2), 2 * energy / k0)
+    x, w = _GAUSS
+    theta = (x + 1) * np.pi / 4
+    integrand = 1.0 / np.sqrt((2.0 / m)[:, None] * (k0[:, None] / 2 + (e * a2)[:, None] * (1 + np.sin(theta) ** 2) / 4))
+    return 1.0 / (4.0 * (integrand @ (w * np.pi / 4)))
 
 
 # ============================================================================ analytic modes and base pulses

@@ -11,6 +11,7 @@ import numpy as np
 from .. import engines
 from ..io import atomic_write_text
 from ..result import COMPARED, settings_text
+from ..studies.calibration import FLEX
 from ..studies.common import BISECTION_XTOL, ERROR_FLOOR, ISO_FLOOR, REFERENCE_ENGINE, THRESHOLDS
 from ..studies.convergence import ConvergenceStudy, pareto_front
 from ..studies.design import CriticalValue, DamageMap
@@ -345,7 +346,7 @@ def _calibration_models(rows) -> list[tuple[str, str]]:
 
 
 def _calibration_label(engine: str, rule: str) -> str:
-    return f"{engine} {rule}" if engine == "mujoco" else engine
+    return f"{engine} {rule}" if rule != FLEX else engine  # a flex cable has no spring rule
 
 
 def calibration_figure(rows, path: Path) -> Path:
@@ -406,7 +407,7 @@ def _calibration_markdown(calibration: Mapping, figure_name: str) -> str:
         for r in sorted((r for r in rows if (r.engine, r.rule) == (engine, rule)), key=lambda r: r.links):
             table.append([f"`{engine}`", f"`{rule}`", r.links, f"{r.static_ratio:.6f}", f"{r.f1_ratio:.6f}",
                           f"{r.f2_ratio:.6f}", f"{r.f1_hz:.5g}", f"{r.f2_hz:.5g}",
-                          f"{r.stiffness_scale:.6f}" if engine == "mujoco" else "–"])
+                          f"{r.stiffness_scale:.6f}" if rule != FLEX else "–"])
     out.append(markdown_table(["engine", "rule", "links N", "EI_eff/EI static", "EI_eff/EI from f1",
                                "EI_eff/EI from f2", "f1 [Hz]", "f2 [Hz]", "spring scale s"], table))
     out.append("\n`f1-matched` and `f1f2-matched` reproduce f1 (and f2) by construction: their 1.000000 is the "

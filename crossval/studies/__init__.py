@@ -20,9 +20,10 @@ from typing import Any, Sequence
 
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError
-from ..runtime import log as log_stderr
 from ..exec.pool import parallel_map
+from ..runtime import log as log_stderr
 from ..scenario import Scenario
+from .calibration import CHAIN_ENGINE, FLEX_ENGINE
 from .common import BISECTION_XTOL, CHEAP_DROP_S, REFERENCE_ENGINE, THRESHOLDS, Reference, reference_solution
 from .convergence import (ConvergenceStudy, LadderPoint, ObservedOrder, convergence_study, generic_ladder,
                           ladder_for, observed_orders, pareto_front, recommend)
@@ -184,7 +185,7 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
         f"{len(boundary['cushion_check'])} cushion checks in {timings['damage_boundary']:.1f} s")
 
     tic = time.perf_counter()
-    chain, cable = "mujoco" in runnable, "mujoco-flex" in runnable
+    chain, cable = CHAIN_ENGINE in runnable, FLEX_ENGINE in runnable
     if chain or cable:  # the MuJoCo stiffness calibration table: eigen-solves and static solves, < 1 s
         try:
             from .calibration import CHAIN_RULES, calibration_answer, calibration_table
@@ -192,7 +193,7 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
             rows = calibration_table(base, rules=CHAIN_RULES if chain else (), flex=cable)
             out["calibration"] = {"scenario": base.name, "beam": base.beam, "rows": rows,
                                   "answer": calibration_answer(rows),
-                                  "version": engines.get("mujoco" if chain else "mujoco-flex").availability()[1],
+                                  "version": engines.get(CHAIN_ENGINE if chain else FLEX_ENGINE).availability()[1],
                                   "wall_time_s": time.perf_counter() - tic}
         except Exception as exc:
             log(f"studies: MuJoCo calibration table failed: {type(exc).__name__}: {exc}")

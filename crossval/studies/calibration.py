@@ -32,6 +32,8 @@ LINKS = (4, 6, 8, 10, 14, 20, 28, 40)
 #: the chain's stiffness rules, in the order of ``mujoco``'s setting
 CHAIN_RULES = ("naive", "half-root", "f1-matched", "f1f2-matched")
 FLEX = "flex"  #: the ``rule`` of the flexcomp rows
+#: the engines this study is about (its subject, not a capability): the hinge chain and the flexcomp cable
+CHAIN_ENGINE, FLEX_ENGINE = "mujoco", "mujoco-flex"
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,7 @@ def _chain_row(beam, links: int, rule: str, exact: np.ndarray) -> CalibrationRow
     lever = beam.length - h * np.arange(links)
     delta = float(lever @ np.linalg.solve(stiffness, lever))  # [m] per newton
     freq = chain_frequencies(model)[:2]
-    return CalibrationRow("mujoco", rule, links, beam.length**3 / (3 * beam.bending_stiffness * delta),
+    return CalibrationRow(CHAIN_ENGINE, rule, links, beam.length**3 / (3 * beam.bending_stiffness * delta),
                           float((freq[0] / exact[0]) ** 2), float((freq[1] / exact[1]) ** 2), float(freq[0]),
                           float(freq[1]), calibration.scale, delta)
 
@@ -76,7 +78,7 @@ def _flex_row(beam, segments: int, exact: np.ndarray, axial: str) -> Calibration
 
     delta = static_tip_deflection(beam, segments, axial)
     freq = flex_modes(beam, segments, axial)[0][:2]
-    return CalibrationRow("mujoco-flex", FLEX, segments, beam.length**3 / (3 * beam.bending_stiffness * delta),
+    return CalibrationRow(FLEX_ENGINE, FLEX, segments, beam.length**3 / (3 * beam.bending_stiffness * delta),
                           float((freq[0] / exact[0]) ** 2), float((freq[1] / exact[1]) ** 2), float(freq[0]),
                           float(freq[1]), 1.0, delta)
 

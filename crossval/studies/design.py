@@ -206,11 +206,11 @@ class _Bracket:
 
 def critical_values_batch(searches: Sequence[tuple[Scenario, str, float, float]],
                           settings: Mapping[str, Any] | None = None, xtol: float = BISECTION_XTOL,
-                          max_expansions: int = 8) -> list[CriticalValue]:
-    """:func:`critical_value` with fem for every (scenario, key, lo, hi), the brackets advanced together.
+                          max_expansions: int = 8, engine: str = REFERENCE_ENGINE) -> list[CriticalValue]:
+    """:func:`critical_value` with ``engine`` for every (scenario, key, lo, hi), the brackets advanced together.
 
-    Each call of the batched fem (``batch.run_members``: every drop at exactly fem's step, its peak equal to the
-    single run's to round-off) evaluates, for every open bracket, its next point (the first two ends, an
+    Each call of the engine's batched path (``Engine.run_batch``; fem's: every drop at exactly fem's step, its
+    peak equal to the single run's to round-off) evaluates, for every open bracket, its next point (the first two ends, an
     expansion) or the midpoints of its next ``k`` bisection levels (:func:`_levels_ahead`: more levels per call
     while there are few brackets, since a batched call has a fixed cost of ~:data:`BATCH_CALL_MEMBERS` drops).
     Each bracket is then stepped exactly as :func:`critical_value` steps it (the same expansions, midpoints,
@@ -219,8 +219,7 @@ def critical_values_batch(searches: Sequence[tuple[Scenario, str, float, float]]
     drops run for the search (bisection's own and those evaluated ahead); ``wall_time_s`` is the whole batch's.
     A refusal or failure of a drop ends that search (its ``failure``), not the others.
     """
-    from .batch import run_members
-
+    runner = engines.get(engine)
     start = time.perf_counter()
     brackets = [_Bracket(scn, key, lo, hi, xtol, max_expansions) for scn, key, lo, hi in searches]
     while True:
@@ -229,7 +228,7 @@ def critical_values_batch(searches: Sequence[tuple[Scenario, str, float, float]]
             break
         ahead = _levels_ahead(sum(1 for b in open_ if b.phase == "bisect"))
         points = [(b, x) for b in open_ for x in dict.fromkeys(b.wanted(ahead))]
-        out = run_members([b.scn.with_overrides({b.key: x}) for b, x in points], settings, ("root_stress",))
+        out = runner.run_batch([b.scn.with_overrides({b.key: x}) for b, x in points], settings, ("root_stress",))
         found: dict[int, dict] = {}
         for (b, x), stress, error in zip(points, np.abs(out["value"][:, 0]), out["error"]):
             found.setdefault(id(b), {})[x] = (float(stress) - b.scn.beam.allowable_stress, error)
@@ -237,28 +236,27 @@ def critical_values_batch(searches: Sequence[tuple[Scenario, str, float, float]]
         for b in open_:
             b.advance(found.get(id(b), {}))
     wall = time.perf_counter() - start
-    engine = engines.get("fem")
     results = []
     for b in brackets:
         allowable = b.scn.beam.allowable_stress
         at = b.value if math.isfinite(b.value) else b.lo
         try:
-            resolved = jsonable(engine.resolve_settings(b.scn.with_overrides({b.key: at}), settings))
+            resolved = jsonable(runner.resolve_settings(b.scn.with_overrides({b.key: at}), settings))
         except Exception:  # the point is refused: its failure says why
             resolved = {}
-        results.append(CriticalValue(b.scn.name, "fem", b.key, b.value, (b.lo, b.hi),
+        results.append(CriticalValue(b.scn.name, engine, b.key, b.value, (b.lo, b.hi),
                                      (b.f_lo + allowable, b.f_hi + allowable), allowable, xtol, b.evaluations, wall,
-                                     resolved, engine_version("fem"), b.failure, b.scn.cushion.contact))
+                                     resolved, engine_version(engine), b.failure, b.scn.cushion.contact))
     return results
 
 
 def _critical_task(task: tuple):
     """Worker entry: ("one", scenario dict, source, engine, key, lo, hi, settings) -> CriticalValue, or
-    ("batch", [(scenario dict, source, key, lo, hi), ...], settings) -> list of CriticalValue (fem, batched)."""
+    ("batch", engine, [(scenario dict, source, key, lo, hi), ...], settings) -> list of CriticalValue (batched)."""
     if task[0] == "batch":
-        _, items, settings = task
+        _, engine, items, settings = task
         return critical_values_batch([(scenario_mod.from_dict(d, name=d["name"], source=src), key, lo, hi)
-                                      for d, src, key, lo, hi in items], settings)
+                                      for d, src, key, lo, hi in items], settings, engine=engine)
     _, data, source, engine, key, lo, hi, settings = task
     scn = scenario_mod.from_dict(data, name=data["name"], source=source)
     return critical_value(scn, engine, key, lo, hi, settings)
@@ -268,12 +266,17 @@ def critical_values(searches: Sequence[tuple[Scenario, str, str]], workers: int 
                     batch: bool = True) -> list[CriticalValue]:
     """:func:`critical_value` per (scenario, engine, key) from :data:`CRITICAL_BRACKETS`.
 
-    ``batch``: the fem searches advance together through the batched fem (:func:`critical_values_batch`, the same
-    values as one bisection after another), in this process when they are all there is, else as one task beside
-    the other engines' searches, which run in parallel processes, one search a task.
+    ``batch``: the searches of an engine with a batched path (``Engine.batchable`` at its defaults) advance
+    together through it (:func:`critical_values_batch`, the same values as one bisection after another), in this
+    process when they are all there is, else as one task per engine beside the other engines' searches, which run
+    in parallel processes, one search a task.
     """
-    fem_idx = [i for i, (_, engine, _) in enumerate(searches) if batch and engine == "fem"]
-    others = [i for i in range(len(searches)) if i not in set(fem_idx)]
+    batched: dict[str, list[int]] = {}
+    for i, (_, engine, _) in enumerate(searches):
+        if batch and engines.get(engine).batchable({}):
+            batched.setdefault(engine, []).append(i)
+    together = {i for idx in batched.values() for i in idx}
+    others = [i for i in range(len(searches)) if i not in together]
     out: list[CriticalValue | None] = [None] * len(searches)
 
     def failed(index, failure):
@@ -282,16 +285,18 @@ def critical_values(searches: Sequence[tuple[Scenario, str, str]], workers: int 
                              scn.beam.allowable_stress, BISECTION_XTOL, 0, math.nan, {}, engine_version(engine),
                              failure, scn.cushion.contact)
 
-    if fem_idx and not others:
-        for i, value in zip(fem_idx, critical_values_batch([(searches[i][0], searches[i][2],
-                                                             *CRITICAL_BRACKETS[searches[i][2]]) for i in fem_idx])):
+    if len(batched) == 1 and not others:
+        (engine, idx), = batched.items()
+        for i, value in zip(idx, critical_values_batch([(searches[i][0], searches[i][2],
+                                                         *CRITICAL_BRACKETS[searches[i][2]]) for i in idx],
+                                                       engine=engine)):
             out[i] = value
         return out
     tasks, members = [], []
-    if fem_idx:
-        tasks.append(("batch", [(scenario_mod.to_dict(searches[i][0]), searches[i][0].source, searches[i][2],
-                                 *CRITICAL_BRACKETS[searches[i][2]]) for i in fem_idx], None))
-        members.append(fem_idx)
+    for engine, idx in batched.items():
+        tasks.append(("batch", engine, [(scenario_mod.to_dict(searches[i][0]), searches[i][0].source,
+                                         searches[i][2], *CRITICAL_BRACKETS[searches[i][2]]) for i in idx], None))
+        members.append(idx)
     for i in others:
         scn, engine, key = searches[i]
         tasks.append(("one", scenario_mod.to_dict(scn), scn.source, engine, key, *CRITICAL_BRACKETS[key], None))

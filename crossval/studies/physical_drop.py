@@ -9,6 +9,7 @@ from typing import Mapping
 import numpy as np
 
 from .. import engines
+from ..metrics import zero_crossings
 from ..result import COMPARED, TimeHistory, jsonable
 from ..scenario import Scenario
 from .common import REFERENCE_ENGINE, engine_version
@@ -50,16 +51,6 @@ class PhysicalDropStudy:
     variants: dict[str, DropVariant]  #: "paper", "gravity only", "unilateral only", "physical"
     paper_window_s: float  #: the paper's window (the baseline scenario's duration)
     paper_window_peaks: dict  #: compared channel -> (signed peak, time [s]) of the paper's model in that window
-
-
-def zero_crossings(time_s: np.ndarray, y: np.ndarray) -> tuple[list, list]:
-    """(upward, downward) crossings of y1 = 0 (downward positive) after the first contact at t = 0."""
-    inside = y > 0
-    inside[0] = True  # y1(0) = 0 is the contact itself, not a landing
-    change = np.flatnonzero(inside[1:] != inside[:-1])
-    up = [float(time_s[i + 1]) for i in change if inside[i]]
-    down = [float(time_s[i + 1]) for i in change if not inside[i]]
-    return up, down
 
 
 def _signed_peak(values: np.ndarray) -> float:

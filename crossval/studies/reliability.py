@@ -11,7 +11,7 @@ design point ``u*`` (the most probable failure point: for a single uncertain dro
 ``u ~ N(u*, I)`` with the likelihood-ratio weights ``w = phi(u) / phi(u - u*) = exp(-u.u* + |u*|^2 / 2)``:
 ``p = mean(w 1[fail])``, its normal-approximation 95 % interval and coefficient of variation.
 
-fem runs batched (``crossval.studies.batch``: each sample at fem's automatic step rounded down onto a ladder of
+fem runs batched (``FemEngine.run_batch``: each sample at fem's automatic step rounded down onto a ladder of
 64-step windows, so samples share steps; ``batch=False`` runs the same drops one by one and agrees to round-off);
 other engines run one drop at a time.  A JSON-lines ``store`` keeps every evaluated sample keyed by the study
 (:func:`study_key`: the scenario's content with the files it reads, the engine, its resolved settings, the versions)
@@ -42,7 +42,8 @@ from ..exec.store import JsonlStore, decode
 from ..result import jsonable
 from ..scenario import Scenario
 from ..uncertain import UncertainSpec, parse_uncertain
-from . import batch as batch_mod
+from ..engines.base import Engine
+from ..engines.fem_batch import STEP_QUANTUM
 from .common import REFERENCE_ENGINE
 
 #: sample counts of the running estimate (plus the final count)
@@ -114,20 +115,13 @@ def _evaluate_chunk(task: tuple) -> tuple[np.ndarray, np.ndarray, list[str], flo
     scn = scenario_mod.from_dict(data, name=data["name"], source=source)
     members = sample_scenarios(scn, keys, x)
     allowable = np.array([s.beam.allowable_stress for s in members])
-    if engine == "fem" and batched and batch_mod.batchable(settings):
-        out = batch_mod.fem_peaks_batch(members, settings, ("root_stress",), quantum)
-        return (np.abs(out["value"][:, 0]), allowable, list(out["error"]), time.process_time() - cpu,
-                time.perf_counter() - wall)
-    peaks, errors = np.full(len(members), np.nan), [""] * len(members)
     runner = engines.get(engine)
-    steps = batch_mod.batch_time_steps(members, settings["dt"], quantum) if engine == "fem" else None
-    for i, member in enumerate(members):
-        run_settings = dict(settings) if steps is None else {**settings, "dt": float(steps[i])}
-        try:
-            peaks[i] = runner.run(member, run_settings).peak("root_stress").abs
-        except Exception as exc:  # one drop failing does not stop the study
-            errors[i] = f"{type(exc).__name__}: {exc}"
-    return peaks, allowable, errors, time.process_time() - cpu, time.perf_counter() - wall
+    if batched and runner.batchable(settings):  # the engine's batched scheme
+        out = runner.run_batch(members, settings, ("root_stress",), step_quantum=quantum)
+    else:  # one drop after another, at the steps the batched scheme would share (the same drops, to round-off)
+        out = Engine.run_batch(runner, members, settings, ("root_stress",), step_quantum=quantum)
+    return (np.abs(out["value"][:, 0]), allowable, list(out["error"]), time.process_time() - cpu,
+            time.perf_counter() - wall)
 
 
 #: the sample store's format, part of every study key: a record of an older format never matches
@@ -450,7 +444,7 @@ def _point(spec, u, how, evaluations, converged, wall, g) -> dict:
 def reliability(scenario: Scenario, spec: UncertainSpec | Mapping, samples: int, engine: str = REFERENCE_ENGINE,
                 seed: int = 0, batch: bool = True, store=None, progress: bool = False, *,
                 method: str = "auto", settings: Mapping[str, Any] | None = None, workers: int = 1,
-                quantum: int | None = batch_mod.STEP_QUANTUM) -> ReliabilityResult:
+                quantum: int | None = STEP_QUANTUM) -> ReliabilityResult:
     """P(peak |root stress| > allowable) of ``scenario`` under ``spec`` (an :class:`UncertainSpec` or the
     ``[uncertain]`` table).
 

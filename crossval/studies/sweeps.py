@@ -24,11 +24,11 @@ from ..exec.pool import one_line, sigterm_as_interrupt
 from ..exec.progress import Progress
 from ..exec.store import JsonlStore
 from ..io import OutputFailure, atomic_write_text, check_writable
+from ..metrics import zero_crossings
 from ..result import jsonable
 from ..runtime import log, one_blas_thread_for_children
 from ..scenario import Scenario
 from .common import REFERENCE_ENGINE
-from .physical_drop import zero_crossings
 
 
 @dataclass(frozen=True)
@@ -354,9 +354,7 @@ def batch_task_size(cases: int, slots: int) -> int:
 
 
 def _batchable_case(case: SweepCase) -> bool:
-    from .batch import batchable
-
-    return case.engine == "fem" and batchable(case.settings)
+    return engines.get(case.engine).batchable(case.settings)
 
 
 def _plan_tasks(cases: Sequence[SweepCase], batch: bool, slots: int) -> list[tuple[bool, list[int]]]:
@@ -770,11 +768,11 @@ def sweep_benchmark(n_cases: int = 200, workers: Sequence[int] = (1, 2), engine:
     if 1 in rates and len(rates) > 1:
         top = max(rates)
         print(f"  scaling ratio {top} vs 1 worker: {rates[top] / rates[1]:.2f} (ideal {top})", file=out)
-    if engine != "fem" or batched_cases < 1:
+    if not engines.get(engine).batchable({}) or batched_cases < 1:
         return rates
     big = benchmark_cases(batched_cases, engine)
     rates["batched"] = {}
-    print(f"batched fem tasks ({len(big)} cases, automatic chunk size), local process pool:", file=out)
+    print(f"batched {engine} tasks ({len(big)} cases, automatic chunk size), local process pool:", file=out)
     for count in workers:
         result = run_sweep(big, workers=count, progress=False)
         rates["batched"][count] = {"rate": len(big) / result.wall_time_s, "overhead": result.task_overhead}
@@ -805,7 +803,7 @@ def sweep_benchmark(n_cases: int = 200, workers: Sequence[int] = (1, 2), engine:
     finally:
         cluster.close()
     rates["dask"] = {count: {"rate": len(big) / result.wall_time_s, "overhead": result.task_overhead}}
-    print(f"batched fem tasks ({len(big)} cases) on a local dask cluster ({count} workers x 1 thread; started and "
+    print(f"batched {engine} tasks ({len(big)} cases) on a local dask cluster ({count} workers x 1 thread; started and "
           f"warmed up in {started:.1f} s, not counted):", file=out)
     print(_bench_line(f"{count} worker{'s' if count > 1 else ' '}", result, len(big)), file=out)
     return rates
