@@ -110,6 +110,20 @@ class ExudynBase(Engine):
         unknowns = 4 * (settings.get("n_elements", settings.get("n_modes", 8)) + 1)
         return RunPlan(steps, unknowns, steps, (steps + 1) * 8 * 25, step, step)
 
+    def simulate(self, scenario: Scenario, settings: dict, build, read):
+        """Every Exudyn engine's run: ``build(scenario, settings) -> (model, cushion kind)`` (``model.mbs`` the
+        system), integrated at the fixed step over whole steps of the window (:meth:`solve`), ``read(scenario,
+        settings, model) -> (time, channels)``, checked (a curve's range, finite values). Returns ``(model, kind,
+        time, channels, step used)``."""
+        duration = scenario.drop.duration
+        n_steps, step = step_count(duration, self.time_step(scenario, settings))
+        model, kind = build(scenario, settings)
+        self.solve(model.mbs, settings, duration, n_steps, scenario)
+        time, channels = read(scenario, settings, model)
+        check_curve_range(scenario, channels["main_disp"])
+        check_finite(self.name, time, channels)
+        return model, kind, time, channels, step
+
     def solve(self, mbs, settings: dict, duration: float, n_steps: int, scenario: Scenario | None = None) -> None:
         """Integrate ``mbs`` at a fixed step, quietly; a solver failure becomes one EngineFailure line.
 

@@ -109,8 +109,7 @@ from ...metrics import Tolerance
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
-from .common import (SOLVER_SETTINGS, STORED, ExudynBase, check_curve_range, check_finite, exudyn, mount_beam,
-                     node_channels, node_sensors, quiet, step_count)
+from .common import SOLVER_SETTINGS, STORED, ExudynBase, exudyn, mount_beam, node_channels, node_sensors, quiet
 
 #: the coordinates of a ``NodeRigidBody2D``: position (x, y) and the rotation theta of the cross-section
 X, Y, THETA = range(3)
@@ -253,13 +252,7 @@ class ExudynGebeamEngine(ExudynBase):
         return scenario.drop.duration / self.time_step(scenario, settings) * 3 * nodes
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
-        duration = scenario.drop.duration
-        n_steps, step = step_count(duration, self.time_step(scenario, settings))
-        model, kind = _build(scenario, settings)
-        self.solve(model.mbs, settings, duration, n_steps, scenario)
-        time, channels = _channels(scenario, settings, model)
-        check_curve_range(scenario, channels["main_disp"])
-        check_finite(self.name, time, channels)
+        model, kind, time, channels, step = self.simulate(scenario, settings, _build, _channels)
         return TimeHistory(
             time=time, channels=channels, engine=self.name, scenario=scenario.name,
             settings={"dt_used": step, "user_function_used": kind},

@@ -78,8 +78,7 @@ from ...reference.common import gauss_points, hermite
 from ...result import TimeHistory
 from ...scenario import Scenario
 from ..base import Capabilities, Setting, main_body_factor
-from .common import (SOLVER_SETTINGS, ExudynBase, add_cushion, add_mass_loads, check_curve_range, check_finite,
-                     exudyn, node_sensors, quiet, step_count)
+from .common import SOLVER_SETTINGS, ExudynBase, add_cushion, add_mass_loads, exudyn, node_sensors, quiet
 
 #: the Euler-parameter rigid-body node of the floating frame: position (x, y, z), then ep0 .. ep3
 Y = 1
@@ -214,13 +213,7 @@ class ExudynModalEngine(ExudynBase):
         return scenario.drop.duration / self.time_step(scenario, settings) * (settings["n_modes"] + 7)
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:
-        duration = scenario.drop.duration
-        n_steps, step = step_count(duration, self.time_step(scenario, settings))
-        model, kind = _build(scenario, settings)
-        self.solve(model.mbs, settings, duration, n_steps, scenario)
-        time, channels = _channels(scenario, settings, model)
-        check_curve_range(scenario, channels["main_disp"])
-        check_finite(self.name, time, channels)
+        model, kind, time, channels, step = self.simulate(scenario, settings, _build, _channels)
         top = math.sqrt(model.basis.omega2[-1]) / (2 * math.pi)
         return TimeHistory(
             time=time, channels=channels, engine=self.name, scenario=scenario.name,

@@ -73,7 +73,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import math
 import sys
 import time
 from typing import Any, Mapping, Sequence
@@ -82,6 +81,7 @@ import numpy as np
 
 from ...errors import CrossvalError, EngineFailure, SettingsError
 from ...scenario import Scenario
+from ..base import one_by_one
 from .chain import _channels, _compile, _hinges, drop_spec, step_plan
 from .common import DivergenceWatch, mujoco
 
@@ -384,18 +384,12 @@ def rollout_peaks(scenarios: Sequence[Scenario], settings: Mapping[str, Any] | N
                             errors[i] = res
                         else:
                             value[i], when[i], methods[i] = res
-    for i, scn in enumerate(scenarios):
-        if methods[i] != "single":
-            continue
-        try:
-            result = engine.run(scn, dict(settings or {}))
-        except Exception as exc:  # one drop failing does not stop the others
-            errors[i] = f"{type(exc).__name__}: {exc}"
-            continue
-        for c, name in enumerate(names):
-            peak = result.peak(name)
-            value[i, c], when[i, c] = peak.value, peak.time
-        used[i] = result.settings.get("dt_used", math.nan)
+    single = [i for i in range(n) if methods[i] == "single"]
+    if single:  # a prescribed pulse: the engine's own runs, one failing not stopping the others
+        out = one_by_one(engine, [scenarios[i] for i in single], settings, names)
+        for row, i in enumerate(single):
+            errors[i], used[i] = out["error"][row], out["dt_used"][row]
+            value[i], when[i] = out["value"][row], out["time"][row]
     return {"channels": names, "value": value, "time": when, "dt_used": used, "error": errors, "method": methods}
 
 
