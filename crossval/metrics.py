@@ -14,7 +14,7 @@ import numpy as np
 
 __all__ = [
     "common_time_base", "resample", "estimate_time_shift", "peak_relative_error", "peak_time_difference",
-    "nrmse", "sprague_geers", "IsoRating", "iso18571", "iso_grade", "Tolerance",
+    "nrmse", "sprague_geers", "IsoRating", "iso18571", "iso_grade", "channel_range", "Tolerance",
 ]
 
 
@@ -360,20 +360,36 @@ def zero_crossings(time_s: np.ndarray, y: np.ndarray) -> tuple[list, list]:
 
 # --------------------------------------------------------------------------------------------- tolerance
 
+def channel_range(y) -> float:
+    """The range a tolerance's ``abs_frac`` is a fraction of: ``max(y) - min(y)``; for a flat channel (range 0)
+    its magnitude ``max|y|``, for an all-zero one 1 (in the channel's unit), so a range is never 0."""
+    y = np.asarray(y, dtype=float)
+    return float(np.ptp(y)) or float(np.max(np.abs(y))) or 1.0
+
+
 @dataclass(frozen=True)
 class Tolerance:
-    """Allowed deviation of one channel's peak: a relative part plus an absolute part (OpenFAST-style).
+    """Allowed deviation of a channel from its reference: a relative part plus absolute parts (OpenFAST-style).
 
-    ``band(y_ref) = rel * max|y_ref| + abs_frac * (max(y_ref) - min(y_ref)) + absolute`` in the channel's unit
-    (SI: m, m/s², Pa). The one band formula of crossval: the same number decides a verdict (a user's requirement,
-    ``crossval.compare``) or whether an engine's claimed accuracy held, is quoted in the report and is drawn as
-    ``+-band`` around zero in the error plot. The absolute part keeps a channel whose peak is near zero from
-    demanding an impossible relative accuracy: ``absolute`` is a fixed amount in the channel's unit (a scenario's
-    ``[acceptance.CHANNEL] abs``), ``abs_frac`` a fraction of the reference channel's range (dimensionless; what
-    an engine's ``TOLERANCES`` declare).
+    The one band formula of crossval, along a reference history ``y_ref(t)`` (:meth:`pointwise`)::
+
+        allowed(t) = rel * |y_ref(t)| + abs_frac * range(y_ref) + absolute
+
+    in the channel's unit (SI: m, m/s², Pa), ``range`` being :func:`channel_range` (``max - min``; a flat
+    channel's magnitude, 1 for an all-zero one). At the reference's peak it is the **peak band**
+    (:meth:`band`), ``rel * max|y_ref| + abs_frac * range(y_ref) + absolute``, what a peak may deviate by.
+
+    Used everywhere a band is: a verdict (a user's requirement, ``crossval.compare``) and whether an engine's
+    claimed accuracy held take :meth:`band` of the reference, which the report quotes and draws as ``+-band``
+    in the error plot; a stored-baseline check (``crossval.baseline``) takes :meth:`pointwise` of the stored
+    history at every stored time, which the report draws around it in the drift plot. The absolute parts keep a
+    channel whose peak is near zero from demanding an impossible relative accuracy: ``absolute`` is a fixed
+    amount in the channel's unit (a scenario's ``[acceptance.CHANNEL] abs``), ``abs_frac`` a fraction of the
+    reference channel's range (dimensionless; what an engine's ``TOLERANCES`` and the baselines' noise floors
+    declare).
     """
 
-    rel: float  #: relative part, times the reference's peak magnitude [-]
+    rel: float  #: relative part, times the reference's magnitude [-]
     abs_frac: float = 0.0  #: absolute part, times the reference channel's range [-]
     reason: str = field(default="", compare=False)  #: where the numbers come from (measurement, physics, ...)
     absolute: float = 0.0  #: absolute part in the channel's unit [m, m/s², Pa]
@@ -384,10 +400,17 @@ class Tolerance:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"tolerance {name} must be finite and non-negative, got {value}")
 
-    def band(self, y_ref) -> float:
-        """Allowed absolute deviation for the reference signal ``y_ref`` (in its unit)."""
+    def pointwise(self, y_ref) -> np.ndarray:
+        """Allowed absolute deviation at every sample of the reference history ``y_ref`` (in its unit; the
+        class's formula)."""
         y_ref = np.asarray(y_ref, dtype=float)
-        return float(self.rel * np.max(np.abs(y_ref)) + self.abs_frac * np.ptp(y_ref) + self.absolute)
+        return self.rel * np.abs(y_ref) + self.abs_frac * channel_range(y_ref) + self.absolute
+
+    def band(self, y_ref) -> float:
+        """Allowed absolute deviation of the peak of ``y_ref`` (in its unit): :meth:`pointwise` at the peak, the
+        same operations in the same order, so the two agree to the bit."""
+        y_ref = np.asarray(y_ref, dtype=float)
+        return float(self.rel * np.max(np.abs(y_ref)) + self.abs_frac * channel_range(y_ref) + self.absolute)
 
     def passes_peak(self, peak_ref: float, peak_cmp: float, y_ref) -> bool:
         """Whether the peak magnitudes differ by no more than :meth:`band` of ``y_ref``."""

@@ -284,3 +284,33 @@ def test_iso_agrees_with_the_oracle(pair, oracle_ratings):
     for field, value in theirs.items():
         assert getattr(ours, field) == pytest.approx(value, abs=0.01), f"{pair}: {field} ours vs oracle"
     assert ours.phase == pytest.approx(theirs["phase"], abs=1e-12), f"{pair}: both must pick the same shift"
+
+
+@pytest.mark.parametrize("signal", [
+    np.array([-1.0, 0.5, 3.0, 2.0]),  # positive peak
+    np.array([0.2, -4.0, 1.0, 3.5]),  # negative peak
+    np.sin(np.linspace(0.0, 7.0, 301)) * 3e7 - 1e6,  # a stress history [Pa]
+    np.full(5, -2.5),  # flat: the range is the magnitude
+    np.zeros(4),  # all zero: the range is 1
+])
+@pytest.mark.parametrize("tolerance", [
+    Tolerance(rel=0.01), Tolerance(rel=0.003, abs_frac=0.001), Tolerance(rel=0.005, absolute=2e5),
+    Tolerance(rel=4.4e-6, abs_frac=4.4e-6), Tolerance(rel=0.0, abs_frac=0.02, absolute=0.25),
+])
+def test_the_pointwise_band_at_the_peak_is_the_peak_band(signal, tolerance):
+    """One formula: the band along a history (what a stored-baseline check holds every sample to) is, at the
+    reference's peak, the peak band (what a verdict holds the peak to), to the bit; everywhere else it is no wider."""
+    along = tolerance.pointwise(signal)
+    assert along.shape == signal.shape
+    assert along[int(np.argmax(np.abs(signal)))] == tolerance.band(signal)
+    assert along.max() == tolerance.band(signal)
+    span = metrics.channel_range(signal)
+    np.testing.assert_array_equal(along, tolerance.rel * np.abs(signal) + tolerance.abs_frac * span
+                                  + tolerance.absolute)
+
+
+def test_the_range_of_a_flat_channel_is_its_magnitude():
+    assert metrics.channel_range([-1.0, 0.5, 3.0]) == 4.0
+    assert metrics.channel_range([-2.5, -2.5]) == 2.5  # flat: a fraction of the range would be 0
+    assert metrics.channel_range([0.0, 0.0]) == 1.0  # all zero
+    assert Tolerance(rel=0.0, abs_frac=0.1).band([-2.5, -2.5]) == 0.25
