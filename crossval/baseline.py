@@ -6,13 +6,15 @@ Layout: ``tests/baselines/<engine>/<scenario>.npz`` holds the five channels on a
 versions. Why npz + JSON: the arrays stay exact and small (~20 kB per run, a few MB in all), and the JSON header
 is what a reviewer reads in a diff: which peaks, settings or versions moved.
 
-Check (OpenFAST's ``pass_fail`` rule): a channel passes where ``|new - old| <= atol + rtol |old|`` at every
-stored time, ``atol = abs_frac * (max(old) - min(old))``. ``rtol`` and ``abs_frac`` per engine and channel come
-from the measured machine-to-machine noise floor in ``tests/baselines/noise.json`` (:func:`measure_noise`: every
-pair under other OpenBLAS kernels, two BLAS threads and numpy without AVX2, as other machines run it), times
-:data:`NOISE_MARGIN`, never below :data:`MIN_RTOL` (a few float64 roundings of a quantity built from ~1e4 steps).
-The check must stay sharp: a stored channel scaled by 1.0001 (0.01 %) fails it, which ``(2 abs_frac + rtol) <
-1e-4`` guarantees (the range is at most twice the largest value; tests/test_baselines.py checks it per engine).
+Check (OpenFAST's ``pass_fail`` rule, ``|new - old| <= atol + rtol |old|``): a channel passes where ``|new - old|``
+is within its baseline tolerance's band along the stored history, ``metrics.Tolerance.pointwise(old)`` (the one
+band formula, stated there; ``rtol`` is the Tolerance's ``rel``, ``atol`` its ``abs_frac`` times the range), at
+every stored time. ``rel`` and ``abs_frac`` (equal) per engine and channel come from the measured
+machine-to-machine noise floor in ``tests/baselines/noise.json`` (:func:`measure_noise`: every pair under other
+OpenBLAS kernels, two BLAS threads and numpy without AVX2, as other machines run it), times :data:`NOISE_MARGIN`,
+never below :data:`MIN_RTOL` (a few float64 roundings of a quantity built from ~1e4 steps). The check must stay
+sharp: a stored channel scaled by 1.0001 (0.01 %) fails it, which ``(2 abs_frac + rel) < 1e-4`` guarantees (the
+range is at most twice the largest value; tests/test_baselines.py checks it per engine).
 
 Nothing stored is trusted: an npz is loaded without pickles and must hold a strictly increasing ``time`` and
 known channels, finite, one value per time; the header must be the object :func:`write` writes; every noise
@@ -39,6 +41,7 @@ import numpy as np
 from . import engines, scenario as scenario_mod
 from .errors import CrossvalError
 from .io import atomic_write_bytes, atomic_write_text
+from .metrics import Tolerance, channel_range
 from .result import CHANNELS, TimeHistory, jsonable
 
 #: samples per stored history: a 0.05 s window at 2e-4 s resolves the beam's first mode (~5 ms) with 25 points a
@@ -49,12 +52,12 @@ SAMPLES = 250
 NOISE_MARGIN = 10.0
 #: the smallest change of a stored channel the check must catch (relative to its largest value)
 SHARPNESS = 1e-4
-#: smallest rtol / abs_frac: 1e-9 is ~1e7 float64 roundings, what summation order alone can move a long recursion
+#: smallest rel / abs_frac: 1e-9 is ~1e7 float64 roundings, what summation order alone can move a long recursion
 MIN_RTOL = 1e-9
 BASELINE_DIR = Path(__file__).resolve().parent.parent / "tests" / "baselines"
 #: the largest noise floor (a fraction of the channel's range) noise.json may hold. How it is used sets it: the
-#: tolerance is NOISE_MARGIN x the floor for both rtol and abs_frac, and the check stays sharp only while
-#: ``2 abs_frac + rtol < SHARPNESS`` (module docstring), i.e. while the floor is below SHARPNESS / (3 NOISE_MARGIN)
+#: tolerance is NOISE_MARGIN x the floor for both rel and abs_frac, and the check stays sharp only while
+#: ``2 abs_frac + rel < SHARPNESS`` (module docstring), i.e. while the floor is below SHARPNESS / (3 NOISE_MARGIN)
 #: ~ 3.3e-6. A larger figure is not a machine-to-machine noise floor but a band the check would pass a 0.01 %
 #: change of the channel in (at 1e-2, the 1 % accuracy requirement of the verdicts, it would pass anything the
 #: verdicts can see; at 1e300 everything), so it is refused as a broken file, not used. (The measured floors
@@ -260,13 +263,6 @@ def noise_path(folder: Path | None = None) -> Path:
     return (folder or baseline_dir()) / "noise.json"
 
 
-@dataclass(frozen=True)
-class ChannelTolerance:
-    rtol: float
-    abs_frac: float
-    noise: float  #: the measured noise floor it came from (relative to the channel's range)
-
-
 def read_noise(folder: Path | None = None) -> dict[str, dict[str, float]] | None:
     """noise.json's floors, engine -> channel -> float (None: no file). Each must be a finite number in
     ``[0, MAX_NOISE)``; anything else raises :class:`BaselineFileError`."""
@@ -313,16 +309,18 @@ def read_noise(folder: Path | None = None) -> dict[str, dict[str, float]] | None
     return out
 
 
-def tolerances(engine: str, folder: Path | None = None) -> dict[str, ChannelTolerance]:
-    """Per channel: ``NOISE_MARGIN`` x the measured noise floor, at least ``MIN_RTOL`` (a malformed noise.json
-    raises :class:`BaselineFileError`)."""
+def noise_tolerance(noise: float) -> Tolerance:
+    """The baseline tolerance of a channel whose measured noise floor is ``noise`` (a fraction of its range):
+    ``rel = abs_frac = NOISE_MARGIN x noise``, at least ``MIN_RTOL``."""
+    value = max(MIN_RTOL, NOISE_MARGIN * noise)
+    return Tolerance(value, value, f"{NOISE_MARGIN:g} x the measured noise floor {noise:.3g}, at least {MIN_RTOL:g}")
+
+
+def tolerances(engine: str, folder: Path | None = None) -> dict[str, Tolerance]:
+    """Per channel: :func:`noise_tolerance` of the measured noise floor (0 where none is measured; a malformed
+    noise.json raises :class:`BaselineFileError`)."""
     measured = (read_noise(folder) or {}).get(engine, {})
-    out = {}
-    for channel in CHANNELS:
-        noise = measured.get(channel, 0.0)
-        value = max(MIN_RTOL, NOISE_MARGIN * noise)
-        out[channel] = ChannelTolerance(value, value, noise)
-    return out
+    return {channel: noise_tolerance(measured.get(channel, 0.0)) for channel in CHANNELS}
 
 
 # --------------------------------------------------------------------------------------------------- check
@@ -332,12 +330,13 @@ class ChannelDrift:
     passed: bool
     max_deviation: float  #: largest |new - old| [unit]
     at_time: float  #: where [s]
-    allowed: float  #: atol + rtol |old| there [unit]
-    relative: float  #: max |new - old| / range(old)
-    tolerance: ChannelTolerance
+    allowed: float  #: the band where the deviation comes closest to (or furthest beyond) it [unit]
+    relative: float  #: max |new - old| / range(old) (``metrics.channel_range``)
+    tolerance: Tolerance
     new: np.ndarray = field(repr=False)
     old: np.ndarray = field(repr=False)
     time: np.ndarray = field(repr=False)
+    band: np.ndarray = field(repr=False)  #: the allowed deviation at each stored time (what the report draws)
 
 
 @dataclass
@@ -418,14 +417,13 @@ def check(result: TimeHistory, folder: Path | None = None) -> Drift:
         if not result.provides(channel):
             continue
         new = np.interp(stored.time, result.time, result[channel])
-        span = float(np.ptp(old)) or float(np.max(np.abs(old))) or 1.0
         t = tol[channel]
-        allowed = t.abs_frac * span + t.rtol * np.abs(old)
+        band = t.pointwise(old)
         deviation = np.abs(new - old)
-        i = int(np.argmax(deviation - allowed))
-        out[channel] = ChannelDrift(channel, bool(np.all(deviation <= allowed)), float(deviation.max()),
-                                    float(stored.time[int(np.argmax(deviation))]), float(allowed[i]),
-                                    float(deviation.max() / span), t, new, old, stored.time)
+        i = int(np.argmax(deviation - band))
+        out[channel] = ChannelDrift(channel, bool(np.all(deviation <= band)), float(deviation.max()),
+                                    float(stored.time[int(np.argmax(deviation))]), float(band[i]),
+                                    float(deviation.max() / channel_range(old)), t, new, old, stored.time, band)
     versions = {k: (v, result.versions.get(k, "absent")) for k, v in stored.meta["versions"].items()
                 if result.versions.get(k) != v}
     fresh = jsonable(result.settings)
@@ -522,8 +520,7 @@ def measure_noise(scenarios=None, engine_names=None, folder: Path | None = None,
             other = samples[label].get(key)
             if other is None:
                 raise RuntimeError(f"noise: {key} ran under {measured[0]} but not under {label}")
-            span = float(np.ptp(values)) or float(np.max(np.abs(values))) or 1.0
-            rel = float(np.max(np.abs(values - other)) / span)
+            rel = float(np.max(np.abs(values - other)) / channel_range(values))
             noise.setdefault(engine, {})[channel] = max(noise.get(engine, {}).get(channel, 0.0), rel)
     for engine in {key.split("|")[1] for key in reference}:
         noise.setdefault(engine, {})

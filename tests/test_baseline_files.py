@@ -15,6 +15,7 @@ import pytest
 from crossval import baseline, engines, scenario
 from crossval.engines import RunOutcome
 from crossval.errors import CrossvalError
+from crossval.report.render import DISPLAY
 
 from conftest import cli
 
@@ -265,19 +266,20 @@ def test_the_shipped_noise_floors_are_within_the_bound():
     assert floors and all(0 <= v < baseline.MAX_NOISE for e in floors.values() for v in e.values())
     # the bound is what keeps the check sharp: the tolerances the check derives from every shipped floor
     # (NOISE_MARGIN x the floor, baseline.tolerances) let no change of SHARPNESS of a channel's range through,
-    # 2 abs_frac + rtol < SHARPNESS (MAX_NOISE is defined from SHARPNESS: comparing the two constants could not fail)
+    # 2 abs_frac + rel < SHARPNESS (MAX_NOISE is defined from SHARPNESS: comparing the two constants could not fail)
     for engine, channels in floors.items():
         tolerance = baseline.tolerances(engine, baseline.BASELINE_DIR)
         for channel in channels:
             tol = tolerance[channel]
-            assert tol.noise == channels[channel] and 2 * tol.abs_frac + tol.rtol < baseline.SHARPNESS, (engine, channel)
+            assert tol == baseline.noise_tolerance(channels[channel]), (engine, channel)
+            assert 2 * tol.abs_frac + tol.rel < baseline.SHARPNESS, (engine, channel)
 
 
 def test_a_noise_floor_just_below_the_bound_is_used(folder):
     floor = 0.99 * baseline.MAX_NOISE
     _noise(folder, {"tip_rel_acc": floor})
     tol = baseline.tolerances(ENGINE, folder)["tip_rel_acc"]
-    assert tol.noise == floor and 2 * tol.abs_frac + tol.rtol < baseline.SHARPNESS
+    assert tol.rel == tol.abs_frac == baseline.NOISE_MARGIN * floor and 2 * tol.abs_frac + tol.rel < baseline.SHARPNESS
 
 
 def test_a_subset_noise_measurement_refuses_a_broken_file_before_running(folder):
@@ -331,3 +333,38 @@ def test_an_installed_crossval_outside_its_checkout_finds_the_working_directory_
     assert not (tmp_path / "site-packages").exists()
     (tmp_path / "tests" / "baselines").mkdir(parents=True)
     assert baseline.baseline_dir() == tmp_path / "tests" / "baselines"
+
+
+@pytest.mark.parametrize("change", ["scaled", "flat"])
+def test_the_band_drawn_in_the_drift_plot_is_the_band_checked(folder, result, change, monkeypatch, tmp_path):
+    """The drift figure shades, at every stored time, the band ``check`` held the new history to: the baseline
+    tolerance along the stored history (``Tolerance.pointwise`` of it), the one formula. A flat stored channel is
+    the case that used to differ: the plot took its range as 1 where the check took its magnitude."""
+    import matplotlib.axes
+
+    from crossval.metrics import channel_range
+    from crossval.report.scenario_page import _drift_figure
+
+    arrays = _arrays(folder)
+    stress = arrays["root_stress"]
+    arrays["root_stress"] = (stress * (1 + 2 * baseline.SHARPNESS) if change == "scaled"
+                             else np.full_like(stress, stress.max()))
+    _save(folder, arrays)
+    drift = baseline.check(result, folder)
+    c = drift.channels["root_stress"]
+    assert not c.passed
+    tol = baseline.tolerances(ENGINE, folder)["root_stress"]
+    np.testing.assert_array_equal(c.band, tol.pointwise(c.old))  # what was checked: deviation against c.band
+    assert c.passed == bool(np.all(np.abs(c.new - c.old) <= c.band)) and c.allowed in c.band
+    if change == "flat":
+        assert channel_range(c.old) == abs(stress.max())  # the range of a flat channel is its magnitude
+    drawn = []
+    original = matplotlib.axes.Axes.fill_between
+    monkeypatch.setattr(matplotlib.axes.Axes, "fill_between",
+                        lambda ax, x, lo, hi, **kw: drawn.append((np.asarray(lo), np.asarray(hi)))
+                        or original(ax, x, lo, hi, **kw))
+    _drift_figure(drift, [c], tmp_path / "drift.png")
+    (lo, hi), = drawn
+    scale = DISPLAY["root_stress"][0]
+    np.testing.assert_array_equal(hi, c.band * scale)
+    np.testing.assert_array_equal(lo, -c.band * scale)

@@ -63,13 +63,13 @@ def test_a_changed_stored_channel_fails_naming_it(stored):
 
 @pytest.mark.parametrize("engine_name", engines.names())
 def test_every_tolerance_is_sharp_enough_to_catch_a_hundredth_of_a_percent(engine_name):
-    """(2 abs_frac + rtol) < SHARPNESS: a channel scaled by 1 + SHARPNESS leaves the band at its largest value
-    (there |new - old| = SHARPNESS |peak| and the band is abs_frac range + rtol |peak| <= (2 abs_frac + rtol)
-    |peak|); and the noise floor was measured under more than one configuration."""
+    """(2 abs_frac + rel) < SHARPNESS: a channel scaled by 1 + SHARPNESS leaves the band at its largest value
+    (there |new - old| = SHARPNESS |peak| and the band, Tolerance.band of the stored history, is at most
+    (2 abs_frac + rel) |peak|); and the noise floor was measured under more than one configuration."""
     document = json.loads(baseline.noise_path().read_text())
     assert len(document["measured_under"]) >= 4, document["measured_under"]
     for channel, tol in baseline.tolerances(engine_name).items():
-        assert 2 * tol.abs_frac + tol.rtol < baseline.SHARPNESS, (engine_name, channel, tol)
+        assert 2 * tol.abs_frac + tol.rel < baseline.SHARPNESS, (engine_name, channel, tol)
 
 
 def test_a_changed_engine_default_fails_and_says_which_setting(stored):

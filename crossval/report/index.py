@@ -65,14 +65,15 @@ def drift_markdown(runset) -> str:
                          "**DRIFT**: " + ", ".join(failing or drift.absent_channels + drift.vanished_channels
                                                    or ["window" if drift.window_change else "no channel"]),
                          f"{worst.channel} {worst.relative:.2e}" if worst else "–",
-                         f"{worst.tolerance.rtol:.1e}" if worst else "–", versions])
+                         f"{worst.tolerance.rel:.1e}" if worst else "–", versions])
     if not rows:
         return "\n## Drift since the stored baselines\n\nNo stored baselines here (they live in the checkout's " \
                "`tests/baselines/`).\n"
     return ("\n## Drift since the stored baselines\n\nEach default run against `tests/baselines/` "
-            "(`python -m crossval baseline check`): pass where |new − old| ≤ atol + rtol |old| at every stored "
+            "(`python -m crossval baseline check`): pass where |new − old| is within the baseline tolerance's band "
+            "along the stored history (`metrics.Tolerance.pointwise`: rel |old| + abs_frac × range) at every stored "
             "time, tolerances from the measured noise floor (one vs two BLAS threads, and a rerun).\n\n"
-            + markdown_table(["scenario", "engine", "status", "largest deviation / range", "rtol",
+            + markdown_table(["scenario", "engine", "status", "largest deviation / range", "rel",
                               "versions (stored → now)"], rows))
 
 

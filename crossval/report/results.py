@@ -2,10 +2,11 @@
 still agree with a fresh run (``python -m crossval all --check``).
 
 The check holds every peak to the stored-baseline tolerance of its engine and channel (``crossval/baseline.py``:
-the measured machine-to-machine noise floor times a margin): a peak moves by at most ``abs_frac * range + rtol *
-|peak|`` when its history stays inside the band, and the range is at most twice the peak, so ``(2 abs_frac + rtol)
-|peak|``; a peak error (a ratio of two peaks) by at most the sum of the two engines' relative bands. Verdicts (at
-the requirement), claims (held or broken), the requirement itself, failures and "not supported" must be identical.
+the measured machine-to-machine noise floor times a margin): a peak moves by at most the tolerance's peak band
+(``metrics.Tolerance.band``) when its history stays inside the band along it, and the range is at most twice the
+peak, so by at most ``(2 abs_frac + rel) |peak|``; a peak error (a ratio of two peaks) by at most the sum of the
+two engines' relative bands. Verdicts (at the requirement), claims (held or broken), the requirement itself,
+failures and "not supported" must be identical.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def write_results(runset, folder: Path) -> Path:
 def _peak_band(engine: str, channel: str) -> float:
     """Relative band of a peak from the engine's baseline tolerance (module docstring)."""
     tol = baseline.tolerances(engine).get(channel)
-    return 2.0 * tol.abs_frac + tol.rtol if tol else 0.0
+    return 2.0 * tol.abs_frac + tol.rel if tol else 0.0
 
 
 def differences(committed: dict, fresh: dict) -> list[str]:

@@ -77,8 +77,9 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
             written.append(path)
             out.append(f"\n## Drift of `{engine}` since its stored baseline\n\n"
                        + "".join(f"- {line}\n" for line in drift.lines())
-                       + f"\n![drift](figures/{path.name})\n\nStored and new histories with the allowed band "
-                         "(atol + rtol |old|) around the stored one.\n")
+                       + f"\n![drift](figures/{path.name})\n\nStored and new histories with the allowed band around "
+                         "the stored one (the baseline tolerance along the stored history, "
+                         "`metrics.Tolerance.pointwise`: the band the check holds it to).\n")
     ref = runs.reference
     if ref is None:
         outcome = runs.outcomes.get(REFERENCES["linear"])
@@ -374,7 +375,7 @@ def _drift_figure(drift, failing, path: Path) -> None:
     fig, axes = plt.subplots(len(failing), 2, figsize=(11, 3.2 * len(failing)), squeeze=False)
     for row, c in enumerate(failing):
         scale, unit = DISPLAY[c.channel]
-        band = c.tolerance.abs_frac * (float(np.ptp(c.old)) or 1.0) + c.tolerance.rtol * np.abs(c.old)
+        band = c.band  # the band baseline.check held the new history to (Tolerance.pointwise of the stored)
         ax, ax_diff = axes[row]
         ax.plot(c.time * 1e3, c.old * scale, "k-", lw=1.2, label="stored")
         ax.plot(c.time * 1e3, c.new * scale, "r--", lw=1.0, label="new")
