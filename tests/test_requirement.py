@@ -156,3 +156,29 @@ def test_converge_judges_every_rung_at_the_requirement(capsys):
     rungs = [line for line in out.splitlines() if line.rstrip().endswith(("pass", "fail", "default"))]
     assert any(" fail" in line for line in rungs) and any(" pass" in line for line in rungs)
     assert "cheapest meeting the requirement (tip_rel_disp 2 %, tip_rel_acc 2 %, root_stress 2 %): n_segments=" in out
+
+
+def test_the_band_drawn_in_the_error_plot_is_the_band_that_decides_the_verdict(paper_runs, monkeypatch, tmp_path):
+    """Each shaded band of the differences plot is ``Tolerance.band`` of the very reference history the verdict
+    was taken on (the requirement's peak band), and the verdict is ``judge`` of the peak deviation against it."""
+    import matplotlib.axes
+
+    from crossval import verification
+    from crossval.report.render import DISPLAY
+    from crossval.report.scenario_page import _history_figure
+
+    _, runs = paper_runs
+    comparison = runs.comparisons["ifdm"]
+    drawn = []
+    original = matplotlib.axes.Axes.axhspan
+    monkeypatch.setattr(matplotlib.axes.Axes, "axhspan",
+                        lambda ax, lo, hi, **kw: drawn.append((lo, hi)) or original(ax, lo, hi, **kw))
+    assert _history_figure(runs, tmp_path / "histories.png", {}, list(runs.outcomes))
+    reference = runs.result(comparison.reference_engine)
+    expected = []
+    for channel in requirements():
+        c = comparison.channels[channel]
+        band = c.requirement.band(reference[channel])
+        assert c.band == band and c.verdict == verification.judge(c.deviation, band, c.reference_uncertainty)
+        expected.append((-band * DISPLAY[channel][0], band * DISPLAY[channel][0]))
+    assert drawn == expected
