@@ -317,8 +317,8 @@ def noise_tolerance(noise: float) -> Tolerance:
 
 
 def tolerances(engine: str, folder: Path | None = None) -> dict[str, Tolerance]:
-    """Per channel: :func:`noise_tolerance` of the measured noise floor (0 where none is measured; a malformed
-    noise.json raises :class:`BaselineFileError`)."""
+    """Per channel: :func:`noise_tolerance` of its measured noise floor (a floor of 0 where none is measured, so
+    ``MIN_RTOL``; a malformed noise.json raises :class:`BaselineFileError`)."""
     measured = (read_noise(folder) or {}).get(engine, {})
     return {channel: noise_tolerance(measured.get(channel, 0.0)) for channel in CHANNELS}
 
