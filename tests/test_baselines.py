@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from crossval import baseline, engines, scenario
-from crossval.errors import UnsupportedScenario
 
 from conftest import MATRIX, default_run, matrix_case
 
@@ -26,10 +25,10 @@ def test_fresh_run_matches_its_stored_baseline(scenario_name, engine_name):
         pytest.skip(f"{engine_name} unavailable: {reason}")
     if not baseline.baseline_dir().is_dir():
         pytest.skip("no tests/baselines here (the installed package has none)")
-    try:
-        result = default_run(engine_name, scenario_name)
-    except UnsupportedScenario as exc:
-        pytest.skip(f"not supported: {exc}")
+    supported, why = engines.get(engine_name).supports(scenario.load(scenario_name))
+    if not supported:  # declared: nothing is run to learn it
+        pytest.skip(f"not supported: {why}")
+    result = default_run(engine_name, scenario_name)
     drift = baseline.check(result)
     assert not drift.missing, f"{engine_name} on {scenario_name}: no stored baseline; run crossval baseline update"
     assert drift.passed, "\n".join(drift.lines())

@@ -14,7 +14,6 @@ import pytest
 from crossval import engines, scenario
 from crossval.compare import compare
 from crossval.engines.base import KINEMATICS
-from crossval.errors import UnsupportedScenario
 from crossval.result import CHANNELS, COMPARED
 
 from conftest import MATRIX, default_run, matrix_case
@@ -42,10 +41,10 @@ def test_engine_holds_its_claims_against_its_reference(engine_name, scenario_nam
     _available(engine_name)
     reference = engines.reference_for(engine_name)
     scn = scenario.load(scenario_name)
-    try:
-        result = default_run(engine_name, scenario_name)
-    except UnsupportedScenario as exc:
-        pytest.skip(f"not supported: {exc}")
+    supported, why = engines.get(engine_name).supports(scn)
+    if not supported:  # declared: nothing is run to learn it
+        pytest.skip(f"not supported: {why}")
+    result = default_run(engine_name, scenario_name)
     pair = compare(default_run(reference, scenario_name), result, scn.tolerances, channels=COMPARED)
     known = KNOWN_BROKEN.get((engine_name, scenario_name), set())
     failing = {c: f"{100 * v.peak_error:.3f} % > {100 * v.claim.rel:.2f} %" for c, v in pair.channels.items()

@@ -178,8 +178,11 @@ def options_of(engine: str, full: bool, callback: str | None = None) -> dict:
 
 @functools.lru_cache(maxsize=None)
 def run(name: str, engine: str, callback: str | None, full: bool):
-    """One run of a case (cached: pairs share runs), or the UnsupportedScenario it raised."""
+    """One run of a case (cached: pairs share runs), or the UnsupportedScenario the engine declares (or raised)."""
     options = options_of(engine, full, callback)
+    supported, why = engines.get(engine).supports(scenario_of(name, full))
+    if not supported:
+        return UnsupportedScenario(why)
     try:
         return engines.get(engine).run(scenario_of(name, full), options)
     except UnsupportedScenario as exc:
@@ -301,10 +304,9 @@ def _generated_twins(scn, full: bool) -> None:
     assert_twins(flex.run(scn, options_of("mujoco-flex", full, "c")),
                  flex.run(scn, options_of("mujoco-flex", full, "python")),
                  FLEX_SAME_LAW_FULL if full else FLEX_SAME_LAW, "mujoco-flex: compiled vs Python callback")
-    try:
-        single = native.run(scn, options_of("mujoco-native", full))
-    except UnsupportedScenario:
+    if not native.supports(scn)[0]:
         return
+    single = native.run(scn, options_of("mujoco-native", full))
     assert_twins(single, compiled, SAME_MODEL, "mujoco-native vs mujoco")
     batched = rollout.rollout_peaks([scn], options_of("mujoco-native", full))
     assert batched["error"] == [""], batched["error"]

@@ -26,7 +26,7 @@ from typing import Any, Mapping
 from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ..result import TimeHistory
 from ..scenario import Scenario
-from .base import Capabilities, Engine, Setting  # noqa: F401  (the protocol, re-exported)
+from .base import FEATURES, Capabilities, Engine, Setting, scenario_features  # noqa: F401  (the protocol)
 
 #: engine name -> "module:Class"; this order is the report's order
 BUILTIN: dict[str, str] = {
@@ -130,8 +130,13 @@ def run_safely(engine_name: str, scenario: Scenario, overrides: Mapping[str, Any
     (in a batch run, where one engine's bad settings must not stop the others) it is that engine's failure.
     """
     try:
-        return RunOutcome(engine_name, scenario.name, result=get(engine_name).run(scenario, overrides))
-    except UnsupportedScenario as exc:
+        engine = get(engine_name)
+        if engine.availability()[0]:  # a feature it does not model is known from its declaration: nothing runs
+            supported, reason = engine.supports(scenario)
+            if not supported:
+                return RunOutcome(engine_name, scenario.name, error=f"not supported: {reason}", unsupported=True)
+        return RunOutcome(engine_name, scenario.name, result=engine.run(scenario, overrides))
+    except UnsupportedScenario as exc:  # a refusal at run time (the declaration missed it)
         return RunOutcome(engine_name, scenario.name, error=f"not supported: {exc}", unsupported=True)
     except SettingsError as exc:
         if not settings_errors_fail:

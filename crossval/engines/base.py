@@ -10,7 +10,9 @@ Everything the rest of crossval needs to know about an engine travels with that 
 - ``TOLERANCES``: the accuracy the engine claims per compared channel, each with the reason for its number (shown
   as held or broken beside the verdict, which is taken at the user's requirement: ``crossval.compare``);
 - ``CAPABILITIES``: beam kinematics (``linear`` or ``large-rotation``), the channels it provides, whether it has
-  natural frequencies and along-beam profiles, whether it is a reference solver, which simulator package runs it;
+  natural frequencies and along-beam profiles, whether it is a reference solver, which simulator package runs it,
+  and the scenario features (:data:`FEATURES`) it models, with the one-line reason for each it does not:
+  ``Engine.supports(scenario)`` answers from these without running anything;
 - ``versions()``: the package versions behind its numbers.
 """
 
@@ -20,12 +22,12 @@ import dataclasses
 import difflib
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import CrossvalError, EngineFailure, SettingsError
+from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ..metrics import Tolerance, zero_crossings
 from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory, jsonable
@@ -33,6 +35,33 @@ from ..scenario import Scenario
 from ..shock import half_sine
 
 KINEMATICS = ("linear", "large-rotation")
+
+#: scenario features an engine may not model (``Capabilities.features``) -> what each is, for the default reason
+FEATURES = {
+    "cushion-curve": "a measured cushion curve (cushion.curve)",
+    "cushion-damping": "a viscous cushion (cushion.damping)",
+    "unilateral-contact": "a unilateral cushion (cushion.contact = unilateral)",
+    "beam-damping": "beam damping (beam.damping_ratio)",
+    "prescribed-pulse": "a prescribed pulse (excitation.kind)",
+    "one-way": "one-way coupling (coupling = one-way)",
+    "gravity-during-impact": "gravity during the impact (drop.gravity_during_impact)",
+}
+
+
+def scenario_features(scenario: Scenario) -> tuple[str, ...]:
+    """The :data:`FEATURES` the model of ``scenario`` uses, in that order; under a prescribed pulse the cushion is
+    not part of the model, so its features are not used."""
+    cushion, prescribed = scenario.cushion, scenario.excitation.prescribed
+    used = {
+        "cushion-curve": not prescribed and not cushion.is_cubic,
+        "cushion-damping": not prescribed and bool(cushion.damping),
+        "unilateral-contact": not prescribed and cushion.contact == "unilateral",
+        "beam-damping": bool(scenario.beam.damping_ratio),
+        "prescribed-pulse": prescribed,
+        "one-way": scenario.coupling == "one-way",
+        "gravity-during-impact": bool(scenario.drop.gravity_during_impact),
+    }
+    return tuple(f for f in FEATURES if used[f])
 
 #: one-way coupling (paper eq. 36) in a multibody simulator, which has no "ignore this reaction" switch: the main
 #: body's mass and the cushion law are both multiplied by this, so ``y1_tt = -F / m1 - R / (factor m1)``; the
@@ -192,6 +221,10 @@ class Capabilities:
     profiles: bool = False  #: along-beam profiles (paper Fig. 4) with the ``profile_every`` setting
     reference: bool = False  #: a reference solver: other engines of its kinematics are judged against it
     simulator: str = ""  #: the simulator package that runs the model ("" for crossval's own solvers)
+    #: the scenario features (:data:`FEATURES`) it models; a scenario using another one is "not supported"
+    features: tuple = tuple(FEATURES)
+    #: feature it does not model -> the one-line reason shown as "not supported" (default: names the feature)
+    refusals: Mapping[str, str] = field(default_factory=dict, hash=False)
 
     def __post_init__(self):
         if self.kinematics not in KINEMATICS:
@@ -199,6 +232,26 @@ class Capabilities:
         unknown = set(self.channels) - set(CHANNELS)
         if unknown:
             raise ValueError(f"unknown channels {sorted(unknown)}; known: {', '.join(CHANNELS)}")
+        unknown = (set(self.features) | set(self.refusals)) - set(FEATURES)
+        if unknown:
+            raise ValueError(f"unknown scenario features {sorted(unknown)}; known: {', '.join(FEATURES)}")
+        both = set(self.features) & set(self.refusals)
+        if both:
+            raise ValueError(f"features {sorted(both)} are declared both modelled and refused")
+
+    def refusal(self, engine: str, scenario: Scenario) -> str:
+        """Why ``engine`` (declaring these capabilities) does not model ``scenario``, in one line, or "" if it does:
+        the first feature of :func:`scenario_features` it lacks. ``Engine.supports`` answers from it and an
+        engine's run-time refusal raises it, so the two cannot drift."""
+        for feature in scenario_features(scenario):
+            if feature not in self.features:
+                return self.refusals.get(feature) or f"{engine}: does not model {FEATURES[feature]}"
+        return ""
+
+
+def lacking(*features: str) -> tuple:
+    """:data:`FEATURES` less ``features`` (a ``Capabilities.features`` that refuses these)."""
+    return tuple(f for f in FEATURES if f not in features)
 
 
 class Engine:
@@ -237,6 +290,12 @@ class Engine:
         from .. import __version__
 
         return {"crossval": __version__, "numpy": np.__version__, "scipy": scipy.__version__}
+
+    def supports(self, scenario: Scenario) -> tuple[bool, str]:
+        """(True, "") if the engine models every feature ``scenario`` uses, else (False, the one-line reason);
+        from the declared ``CAPABILITIES`` alone, nothing is run."""
+        reason = self.CAPABILITIES.refusal(self.name, scenario)
+        return not reason, reason
 
     def tolerance(self, channel: str) -> Tolerance:
         """Claimed accuracy on ``channel`` (compared channels are declared; main-body ones are informative)."""
@@ -291,6 +350,9 @@ class Engine:
         ok, reason = self.availability()
         if not ok:
             raise EngineFailure(f"{self.name} is not available: {reason}")
+        ok, reason = self.supports(scenario)
+        if not ok:
+            raise UnsupportedScenario(reason)
         settings = self.resolve_settings(scenario, overrides)
         start = time.perf_counter()
         result = self._run(scenario, settings)

@@ -134,6 +134,11 @@ def curve_numeric(scenario: Scenario) -> list[float]:
     return [float(len(table)), *table[:, 0], *(factor * table[:, 1]), *(factor * np.asarray(slopes))]
 
 
+#: why MuJoCo's polynomial springs (``mujoco-native``) cannot be a measured curve or a viscous cushion
+NATIVE_SPRING_REFUSAL = ("mujoco-native: MuJoCo's polynomial spring is k0 y + e y^3 only: a measured curve or a "
+                         "viscous cushion needs the actuator callback; use the mujoco engine")
+#: the cushion features the native springs do not model, with that reason (``NativeEngine.CAPABILITIES``)
+NATIVE_SPRING_REFUSALS = {"cushion-curve": NATIVE_SPRING_REFUSAL, "cushion-damping": NATIVE_SPRING_REFUSAL}
 #: how the cushion enters a model: the user-bias actuator (with the callback below) or MuJoCo's own springs
 CUSHION_KINDS = ("actuator", "native")
 #: lower end of the unilateral cushion tendon's dead band [m]: unreachable, so the band is (-inf, 0]
@@ -184,9 +189,11 @@ def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "
         return
     if kind != "native":
         raise ValueError(f"cushion kind must be one of {CUSHION_KINDS}, got {kind!r}")
-    if not scenario.cushion.is_cubic or scenario.cushion.damping:
-        raise UnsupportedScenario("mujoco-native: MuJoCo's polynomial spring is k0 y + e y^3 only: a measured curve or a "
-                            "viscous cushion needs the actuator callback; use the mujoco engine")
+    from .native import NativeEngine  # its declared capabilities: the same refusal as its supports()
+
+    reason = NativeEngine.CAPABILITIES.refusal(NativeEngine.name, scenario)
+    if reason:
+        raise UnsupportedScenario(reason)
     factor = main_body_factor(scenario)
     coefficients = [factor * scenario.cushion.k0, 0.0, factor * scenario.cushion.e]
     if scenario.cushion.contact == "unilateral":

@@ -30,14 +30,16 @@ accuracy against the reference is therefore ``mujoco``'s, and so are the toleran
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 from ...io import atomic_write_text
 from ...result import TimeHistory
 from ...scenario import Scenario
+from ..base import lacking
 from .chain import MujocoEngine, _calibration, _channels, _compile, _simulate, drop_spec, step_plan
-from .common import cushion_installed, time_steps
+from .common import NATIVE_SPRING_REFUSALS, cushion_installed, time_steps
 
 
 class NativeEngine(MujocoEngine):
@@ -49,7 +51,9 @@ class NativeEngine(MujocoEngine):
     LADDERS = MujocoEngine.LADDERS
     #: the chain's own accuracy: this engine reproduces ``mujoco`` to round-off (<= 1.1e-11 of every channel's peak)
     TOLERANCES = MujocoEngine.TOLERANCES
-    CAPABILITIES = MujocoEngine.CAPABILITIES
+    #: ``mujoco``'s, less what a polynomial spring cannot be: a measured curve or a viscous cushion
+    CAPABILITIES = dataclasses.replace(MujocoEngine.CAPABILITIES, features=lacking(*NATIVE_SPRING_REFUSALS),
+                                       refusals=NATIVE_SPRING_REFUSALS)
     BENCH_TARGET_S = MujocoEngine.BENCH_TARGET_S
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:

@@ -79,7 +79,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ...errors import CrossvalError, EngineFailure, SettingsError
+from ...errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ...scenario import Scenario
 from ..base import one_by_one
 from .chain import _channels, _compile, _hinges, drop_spec, step_plan
@@ -349,7 +349,10 @@ def rollout_peaks(scenarios: Sequence[Scenario], settings: Mapping[str, Any] | N
     for i, scn in enumerate(scenarios):
         if not isinstance(scn, Scenario):
             raise CrossvalError(f"{ENGINE} rollout: member {i} is a {type(scn).__name__}, not a Scenario")
-        if getattr(getattr(scn, "excitation", None), "prescribed", False):
+        supported, why = engine.supports(scn)
+        if not supported:  # declared: refused before anything is built, with the engine's own reason
+            raise UnsupportedScenario(why)
+        if scn.excitation.prescribed:
             methods[i] = "single"
             continue
         groups.setdefault(_model_key(scn, settings), []).append(i)
