@@ -9,6 +9,8 @@ from __future__ import annotations
 import statistics
 
 from . import engines, scenario as scenario_mod
+from .engines import BenchmarkExtras
+
 
 def time_engine(name: str, scn, repeats: int) -> list[float]:
     """Wall times [s] of ``repeats`` drops after one warm-up run (imports, compilation)."""
@@ -33,9 +35,7 @@ def run_bench(scenario_name: str = "hao_chen_2015", engine_names: str | None = N
             print(f"{name:14s} unavailable: {info}")
             continue
         walls = time_engine(name, scn, repeats)
-        extras = {}
-        if hasattr(engine, "benchmark_extras"):
-            extras = engine.benchmark_extras(scn)
+        extras = engine.benchmark_extras(scn) if isinstance(engine, BenchmarkExtras) else {}
         figures = ", ".join(f"{k} = {v:.4g}" for k, v in extras.items())
         target = engine.BENCH_TARGET_S
         print(f"{name:14s} {statistics.median(walls):11.4f} {min(walls):9.4f} "

@@ -250,8 +250,9 @@ def _engine_task(task) -> EngineRun:
 
 
 def _cost_hint(scn: Scenario, name: str) -> float:
-    """Rough cost of a task, to start the long ones first: the window times the engine's declared speed target."""
-    return scn.drop.duration * (engines.get(name).BENCH_TARGET_S or 0.1)
+    """Rough cost of a task, to start the long ones first: the window times the engine's declared scheduling
+    weight (``Engine.COST_HINT_S``; the benchmark's target ``BENCH_TARGET_S`` is not a scheduling input)."""
+    return scn.drop.duration * engines.get(name).COST_HINT_S
 
 
 def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=False, quick=False,

@@ -56,7 +56,7 @@ def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mappin
     runs = [fine if fine is not None else engine.run(scenario, levels[0][0])]
     runs += [engine.run(scenario, level) for level, _ in levels[1:]]
     ratios = spacing_ratios([h for _, h in levels])
-    rel_floor = getattr(engine, "PEAK_REL_FLOOR", 1e-12)
+    rel_floor = engine.PEAK_REL_FLOOR
     out = {}
     for channel in runs[0].channels:
         out[channel] = peak_uncertainty(runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)

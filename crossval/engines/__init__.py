@@ -26,7 +26,8 @@ from typing import Any, Mapping
 from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ..result import TimeHistory
 from ..scenario import Scenario
-from .base import FEATURES, Capabilities, Engine, Setting, scenario_features  # noqa: F401  (the protocol)
+from .base import (FEATURES, BenchmarkExtras, Capabilities, Engine, ExportsModel, Setting,  # noqa: F401
+                   scenario_features)  # (the protocol, re-exported)
 
 #: engine name -> "module:Class"; this order is the report's order
 BUILTIN: dict[str, str] = {

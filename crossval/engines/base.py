@@ -14,6 +14,11 @@ Everything the rest of crossval needs to know about an engine travels with that 
   and the scenario features (:data:`FEATURES`) it models, with the one-line reason for each it does not:
   ``Engine.supports(scenario)`` answers from these without running anything;
 - ``versions()``: the package versions behind its numbers.
+
+Optional hooks are declared, not probed: :class:`ExportsModel` (``export_model``, a simulator-native model file)
+and :class:`BenchmarkExtras` (``benchmark_extras``, speed figures for ``crossval bench``) are runtime-checkable
+protocols; modal analysis is ``CAPABILITIES.modes``; ``plan`` and ``cost`` return None when not estimated.
+``crossval.testing.check_engine(EngineClass)`` checks a (third-party) engine against this protocol.
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ import difflib
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -254,6 +260,22 @@ def lacking(*features: str) -> tuple:
     return tuple(f for f in FEATURES if f not in features)
 
 
+@runtime_checkable
+class ExportsModel(Protocol):
+    """An engine that writes its model in its simulator's own format (the report links it)."""
+
+    def export_model(self, scenario: Scenario, folder) -> list[Path]:
+        """Write the model of ``scenario`` at the default settings into ``folder``; the paths written."""
+
+
+@runtime_checkable
+class BenchmarkExtras(Protocol):
+    """An engine with speed figures beyond its wall time per drop (``crossval bench``)."""
+
+    def benchmark_extras(self, scenario: Scenario) -> dict[str, float]:
+        """Named speed figures (e.g. µs per step) of ``scenario`` at the default settings."""
+
+
 class Engine:
     """Base class of every engine; subclasses declare the class attributes below and implement ``_run``."""
 
@@ -269,6 +291,11 @@ class Engine:
     PAPER_AGREEMENT: Mapping[str, float] = {}
     #: median wall time per baseline drop [s] the benchmark compares against (None: no target)
     BENCH_TARGET_S: float | None = None
+    #: rough wall time [s] of a baseline drop at the defaults, for scheduling only: ``all`` weighs each task by it
+    #: times the scenario's window and starts the longest first (never a result, nor the benchmark's target)
+    COST_HINT_S: float = 0.1
+    #: relative floor of a reference peak's numerical uncertainty (round-off; ``crossval.uncertainty``)
+    PEAK_REL_FLOOR: float = 1e-12
     #: envelope (``crossval.validity.envelope_quantities``) on which the defaults were shown to converge: by default
     #: the span of the shipped scenarios, on which tests/test_engines.py checks every engine's claims
     VALIDATED: Mapping[str, tuple[float, float]] = {

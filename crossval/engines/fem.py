@@ -90,6 +90,7 @@ class FemEngine(Engine):
     }
     CAPABILITIES = Capabilities("linear", modes=True, profiles=True, reference=True)
     BENCH_TARGET_S = 0.1
+    COST_HINT_S = 0.1  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
     #: the defaults were shown to converge (< 0.01 %) on the shipped scenarios and without a tip mass
     VALIDATED = {**Engine.VALIDATED, "tip_mass_ratio": (0.0, 1.81)}
 

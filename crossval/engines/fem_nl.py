@@ -33,6 +33,7 @@ class FemNlEngine(Engine):
     }
     CAPABILITIES = Capabilities("large-rotation", reference=True)
     BENCH_TARGET_S = 1.0
+    COST_HINT_S = 1.0  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
     FORMAL_ORDER = 2.0  # the remainder's first-order hold is second order in dt; the elements converge faster
     #: u_num's relative floor: as fem's (the peaks' errors on the exact pulses stop falling at 4e-7 - 6e-7,
     #: tests/test_effectivity.py), and Newton's tolerance moves the peaks by up to 1.2e-6 (solver docstring)

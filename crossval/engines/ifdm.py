@@ -266,6 +266,7 @@ class IfdmEngine(Engine):
     PAPER_AGREEMENT = PAPER_AGREEMENT
     CAPABILITIES = Capabilities("linear", profiles=True)
     BENCH_TARGET_S = 0.3
+    COST_HINT_S = 0.3  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
     def validity_warnings(self, scenario, settings, result):
         """``numerical-damping``: the time-step error of each compared peak, estimated from a rerun at dt / 2 (the

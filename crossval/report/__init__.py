@@ -49,19 +49,20 @@ def _stamp_pages(pages: list[Path]) -> None:
 def _export_models(runset, folder: Path) -> list[Path]:
     """Engine model files (e.g. MuJoCo MJCF) beside the reports, for a user to open in the engine's viewer."""
     from .. import engines
+    from ..engines import ExportsModel
 
     written = []
     for name, (ok, _) in runset.engines.items():
         if not ok:
             continue
-        export = getattr(engines.get(name), "export_model", None)
-        if export is None:
+        engine = engines.get(name)
+        if not isinstance(engine, ExportsModel):
             continue
         for runs in runset.runs.values():
-            if name in runs.outcomes and runs.outcomes[name].unsupported:
+            if not engine.supports(runs.scenario)[0]:
                 continue  # nothing to export: the engine does not model this scenario
             try:
-                written += list(export(runs.scenario, folder / "models"))
+                written += list(engine.export_model(runs.scenario, folder / "models"))
             except Exception as exc:  # export is a convenience; a failure must not cost the report
                 log(f"warning: {name} model export of {runs.scenario.name} failed: {exc}")
     return written

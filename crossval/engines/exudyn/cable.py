@@ -114,6 +114,7 @@ class ExudynEngine(ExudynBase):
                   "root_stress": Tolerance(0.001, 0.0, _TARGET.format(0.005))}
     CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="exudyn")
     BENCH_TARGET_S = 0.3
+    COST_HINT_S = 0.3  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
     def cost(self, scenario: Scenario, settings: dict) -> float:
         return scenario.drop.duration / self.time_step(scenario, settings) * 4 * (settings["n_elements"] + 1)

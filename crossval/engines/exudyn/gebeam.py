@@ -243,6 +243,7 @@ class ExudynGebeamEngine(ExudynBase):
     }
     CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="exudyn")
     BENCH_TARGET_S = 0.5
+    COST_HINT_S = 0.5  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
     #: Newton is held to the absolute ``newton_tolerance`` alone (module docstring, "Newton"): Exudyn's relative
     #: criterion, 1e-8 of the step's first residual, is met on the main body's equation while the beam's are not
     NEWTON_RELATIVE_TOLERANCE = 0.0

@@ -202,6 +202,7 @@ class ExudynModalEngine(ExudynBase):
     }
     CAPABILITIES = Capabilities("linear", modes=True, simulator="exudyn")
     BENCH_TARGET_S = 0.3
+    COST_HINT_S = 0.3  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
     def validate(self, scenario: Scenario, settings: dict) -> None:
         super().validate(scenario, settings)

@@ -430,6 +430,7 @@ class MujocoEngine(MujocoBase):
                   "root_stress": Tolerance(0.003, 0.0, _TARGET.format(0.01))}
     CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="mujoco")
     BENCH_TARGET_S = 0.5
+    COST_HINT_S = 0.5  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
     def validate(self, scenario: Scenario, settings: dict) -> None:
         """Refuse a time step at or beyond the explicit stability limit (chain springs, cushion)."""

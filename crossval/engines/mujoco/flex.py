@@ -432,6 +432,7 @@ class FlexEngine(MujocoBase):
     CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="mujoco")
     #: ~0.65 s measured per baseline drop at the defaults (56 k steps, ~11 µs each with the sampling)
     BENCH_TARGET_S = 1.0
+    COST_HINT_S = 1.0  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
     def validate(self, scenario: Scenario, settings: dict) -> None:
         """Refuse a time step at or beyond the explicit stability limit (flex springs and damping, cushion), and
