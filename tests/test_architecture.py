@@ -36,6 +36,7 @@ def test_the_layers_hold():
     ("engines/base.py", "from ..validity import result_warnings"),  # an engine reaching into vv
     ("scenario.py", "from .studies import reliability"),  # the model reaching up (the old [uncertain] parser)
     ("metrics.py", "from .scenario import Scenario"),  # a signal knowing the model
+    ("engines/fem.py", "from ..testing import check_engine"),  # an engine reaching up to the tests' helper
 ])
 def test_a_planted_upward_import_breaks_them(tmp_path, module, planted):
     shutil.copytree(ROOT / "crossval", tmp_path / "crossval", ignore=shutil.ignore_patterns("__pycache__"))
