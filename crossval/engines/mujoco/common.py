@@ -30,6 +30,7 @@ chain drop, 0.11 % of the flex one); whole runs with and without it are within t
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import dataclasses
@@ -37,6 +38,7 @@ import hashlib
 import math
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import threading
@@ -242,14 +244,23 @@ mjtNum crossval_cushion_bias(const mjModel* m, const mjData* d, int id) {
 _C_SOURCE = ("#include <math.h>\n#include <mujoco/mujoco.h>\n"
              + "".join(f"#define SLOT_{name.upper()} {slot}\n" for slot, name in enumerate(BIAS_SLOTS))
              + _C_BODY)
-_C_CALLBACK: list = []  # [(library, function pointer) or None] once tried
+_C_CALLBACK: list = []  # [(library, function pointer) or the reason there is none], once tried
+#: private build folders of this process (used where the per-user cache cannot be trusted), removed at exit
+_PRIVATE: list = []
 
 
 def _c_callback():
-    """The compiled cushion callback as a ctypes function pointer, or None without a C compiler."""
+    """The compiled cushion callback as a ctypes function pointer, or None where it cannot be built
+    (:func:`c_callback_unavailable` says why)."""
     if not _C_CALLBACK:
         _C_CALLBACK.append(_build_c_callback())
-    return _C_CALLBACK[0][1] if _C_CALLBACK[0] else None
+    return _C_CALLBACK[0][1] if isinstance(_C_CALLBACK[0], tuple) else None
+
+
+def c_callback_unavailable() -> str:
+    """Why the compiled callback cannot be used here ("" if it can)."""
+    _c_callback()
+    return "" if isinstance(_C_CALLBACK[0], tuple) else _C_CALLBACK[0]
 
 
 def _trusted(path: Path) -> bool:
@@ -261,33 +272,82 @@ def _trusted(path: Path) -> bool:
     return info.st_uid == os.getuid() and not info.st_mode & 0o022
 
 
+def _safe_folder(folder: Path) -> bool:
+    """``folder`` (symbolic links followed) is this user's and writable by nobody else, and so is the way to it:
+    every parent owned by this user or root and writable by nobody else, unless sticky (``/tmp``: another user may
+    add entries there but not rename or replace this user's)."""
+    try:
+        real = folder.resolve(strict=True)
+    except OSError:
+        return False
+    if not _trusted(real):
+        return False
+    for parent in real.parents:
+        try:
+            info = parent.stat()
+        except OSError:
+            return False
+        if info.st_uid not in (os.getuid(), 0) or (info.st_mode & 0o022 and not info.st_mode & stat.S_ISVTX):
+            return False
+    return True
+
+
+def _cache_folder() -> Path | None:
+    """The per-user cache folder (``$XDG_CACHE_HOME/crossval``, an absolute ``XDG_CACHE_HOME`` only, as the XDG
+    spec asks; else ``~/.cache/crossval``), made with mode 0700, or None where it cannot be made or trusted
+    (:func:`_safe_folder`): the callback is then built in a private temporary folder, per process."""
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    root = Path(base) if base and os.path.isabs(base) else Path.home() / ".cache"
+    folder = root / "crossval"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        if folder.stat().st_uid == os.getuid():
+            os.chmod(folder, 0o700)
+    except OSError:
+        return None
+    return folder if _safe_folder(folder) else None
+
+
+def _private_folder() -> Path:
+    """A folder only this process's user can use (``tempfile.mkdtemp``: mode 0700), removed when the process ends."""
+    folder = Path(tempfile.mkdtemp(prefix="crossval-callback-"))
+    if not _PRIVATE:
+        atexit.register(lambda: [shutil.rmtree(f, ignore_errors=True) for f in _PRIVATE])
+    _PRIVATE.append(folder)
+    return folder
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _build_c_callback():
-    """Compile (or reuse) the cushion callback; never load a cached library that cannot be verified.
+    """Compile (or reuse) the cushion callback; never load a library that cannot be verified. Returns (library,
+    function pointer), or the reason there is none (no compiler, no headers, a failed compile).
 
-    The cache is a per-user folder (mode 0700); beside each library lies the SHA-256 of what this process family
-    built. A library is loaded only if the folder and the file belong to this user, nobody else can write them,
-    and the file's digest matches the recorded one; otherwise it is rebuilt (a planted or truncated file is
-    replaced, never run).
+    The cache is a per-user folder (mode 0700) that this user owns, nobody else can write, and no one else can
+    reach into (:func:`_cache_folder`); beside each library lies the SHA-256 of what this process family built. A
+    library is loaded only if the file and its digest are this user's, nobody else can write them, and the file's
+    digest matches the recorded one; otherwise it is rebuilt (a planted or truncated file is replaced, never run).
+    Where the cache cannot be made or trusted, the library is built in a private temporary folder and used by this
+    process only.
     """
     compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     include = Path(mujoco.__file__).parent / "include"
-    if not compiler or not (include / "mujoco" / "mujoco.h").is_file():
-        return None
+    if not compiler:
+        return f"no C compiler on PATH ({os.environ.get('CC', 'cc')} or gcc)"
+    if not (include / "mujoco" / "mujoco.h").is_file():
+        return f"the mujoco headers are missing ({include / 'mujoco' / 'mujoco.h'})"
     # the struct layout is the wheel's: key the cached library on the source and the mujoco version
     key = hashlib.sha256((_C_SOURCE + mujoco.__version__).encode()).hexdigest()[:16]
-    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "crossval"
-    library = cache / f"mujoco-cushion-{key}.so"
-    recorded = library.with_suffix(".so.sha256")
+    cache = _cache_folder()
     try:
-        cache.mkdir(mode=0o700, parents=True, exist_ok=True)
-        os.chmod(cache, 0o700)
-    except OSError:
-        return None
-    verified = (_trusted(cache) and _trusted(library) and _trusted(recorded)
+        folder = cache or _private_folder()
+    except OSError as exc:
+        return f"no folder to build it in (the cache cannot be trusted and a temporary folder cannot be made: {exc})"
+    library = folder / f"mujoco-cushion-{key}.so"
+    recorded = library.with_suffix(".so.sha256")
+    verified = (cache is not None and _trusted(library) and _trusted(recorded)
                 and recorded.read_text().strip() == _digest(library))
     if not verified:
         with tempfile.TemporaryDirectory() as work:
@@ -303,14 +363,17 @@ def _build_c_callback():
                     write(staged)
                     os.chmod(staged, 0o600 if target is recorded else 0o700)
                     os.replace(staged, target)  # atomic: a concurrent process never loads half a file
-            except (OSError, subprocess.SubprocessError):
-                return None
+            except subprocess.CalledProcessError as exc:
+                error = " ".join(exc.stderr.decode(errors="replace").split())[:200] if exc.stderr else ""
+                return f"the compile failed ({compiler}: {error or f'exit {exc.returncode}'})"
+            except (OSError, subprocess.SubprocessError) as exc:
+                return f"the compile failed ({type(exc).__name__}: {exc})"
         if _digest(library) != digest:  # replaced between our write and our load
-            return None
+            return f"the library {library} changed between its build and its load"
     try:
         lib = ctypes.CDLL(str(library))
-    except OSError:
-        return None
+    except OSError as exc:
+        return f"the library {library} cannot be loaded ({exc})"
     signature = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int)
     return lib, ctypes.cast(lib.crossval_cushion_bias, signature)
 
@@ -356,7 +419,8 @@ def cushion_callback(scenario: Scenario, kind: str):
         if compiled is not None:
             return compiled, "c"
         if kind == "c":
-            raise SettingsError("mujoco.callback: 'c' needs a C compiler (cc) and the mujoco headers; use 'python'")
+            raise SettingsError(f"mujoco.callback: 'c' cannot be used here: {c_callback_unavailable()}; use "
+                                "'python'")
     return python_callback(scenario), "python"
 
 
@@ -490,7 +554,7 @@ def verify_cushion(engine: str, model, data, scenario: Scenario, kind: str) -> N
 
 def _library_path() -> str:
     entry = _C_CALLBACK[0] if _C_CALLBACK else None
-    return entry[0]._name if entry else "(none loaded)"
+    return entry[0]._name if isinstance(entry, tuple) else "(none loaded)"
 
 
 def check_curve_range(scenario: Scenario, main_disp) -> None:
