@@ -110,7 +110,9 @@ def answer_markdown(runset) -> str:
     claims and cost, and the cheapest settings the envelope study found; then the engine x scenario matrix."""
     names = [e for e in runset.engines if not getattr(runset.capabilities.get(e), "reference", False)
              and any(e in runs.outcomes for runs in runset.runs.values())]  # an unavailable engine: "What was run"
-    envelopes = runset.studies.get("envelope", {}) if runset.studies else {}
+    studies = runset.studies or {}
+    mine = studies.get("user_envelope") or {}
+    envelopes = mine or studies.get("envelope", {})  # the user's own scenarios, where there are any
     out = [f"## The answer\n\nRequirement: {_requirement_phrase(runset)} (the user's: `[acceptance]` or "
            "`--require`), each engine against the reference of its kinematics, at its default settings. An engine "
            "**meets it** on a scenario when its error plus the reference's numerical uncertainty is within it.\n\n"]
@@ -158,7 +160,9 @@ def answer_markdown(runset) -> str:
         rows.append([f"`{engine}`", verdicts,
                      f"{percent(worst[0])} ({worst[1]}, {LABEL.get(worst[2], worst[2])})" if worst[1] else "–",
                      "held" if not broken else f"*broken on {broken}*", f"{wall:.3g} s" if walls else "–", cheapest])
-    envelope_header = (f"cheapest settings for ≤ {100 * threshold:g} % over the envelope (studies)"
+    where = (f"over your {len(next(iter(mine.values())).per_scenario)} scenario(s)" if mine
+             else "over the envelope (studies)")
+    envelope_header = (f"cheapest settings for ≤ {100 * threshold:g} % {where}"
                        if threshold is not None else "cheapest settings over the envelope (studies not run)")
     out.append(markdown_table(["engine", "verdicts over the scenarios", "worst peak error (scenario, channel)",
                                "its own claims", "median wall per drop", envelope_header], rows))

@@ -16,6 +16,7 @@ references and shared constants. This module runs the quick versions for ``cross
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 from .. import engines, scenario as scenario_mod
@@ -56,8 +57,40 @@ def _reference_task(task):
 
 
 def _envelope_task(task):
-    engine, references = task
-    return envelope_study(engine, "quick", QUICK_ENVELOPE, dict(references))
+    engine, references, entries = task
+    return envelope_study(engine, "quick", entries, dict(references))
+
+
+#: a user's own scenarios get the quick ladders over them too (``user_envelopes``): at most this many, the first
+#: by name (each costs one converged reference per kinematics and every engine's quick ladder)
+USER_ENVELOPE_MAX = 6
+
+
+def user_scenarios(loaded: Sequence[Scenario]) -> list[Scenario]:
+    """The scenarios of ``loaded`` that are not shipped (found in ``--models`` folders or a local ``models/``)."""
+    shipped = scenario_mod.MODELS_DIR.resolve()
+    return [s for s in loaded if s.source and not Path(s.source).resolve().is_relative_to(shipped)]
+
+
+def user_envelopes(scenarios: Sequence[Scenario], runnable: Sequence[str], workers: int = 1,
+                   log=log_stderr) -> dict[str, EnvelopeStudy]:
+    """Each engine's quick ladder over the user's own ``scenarios`` (the first :data:`USER_ENVELOPE_MAX`): the
+    cheapest settings that meet each accuracy class on the worst of *their* scenarios, not the shipped envelope's.
+    The scenarios are named by their files, so worker processes load the same ones."""
+    mine = sorted(scenarios, key=lambda s: s.name)[:USER_ENVELOPE_MAX]
+    if not mine:
+        return {}
+    entries = tuple((s.name, str(s.source), {}) for s in mine)
+    kinematics = sorted({engines.get(e).CAPABILITIES.kinematics for e in runnable})
+    references = dict(parallel_map(_reference_task, [(s.name, s, k) for s in mine for k in kinematics], workers))
+    out = {}
+    tasks = [(e, references, entries) for e in runnable]
+    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers)):
+        if isinstance(envelope, str):
+            log(f"studies: {engine}'s ladder over your scenarios failed: {envelope}")
+            continue
+        out[engine] = envelope
+    return out
 
 
 def _safe_envelope(task):
@@ -132,7 +165,8 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
     tasks = [(label, scn, k) for label, scn in envelope_scenarios(QUICK_ENVELOPE) for k in kinematics]
     references = dict(parallel_map(_reference_task, tasks, workers))
     studies, envelopes = {}, {}
-    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, [(e, references) for e in runnable], workers)):
+    tasks = [(e, references, QUICK_ENVELOPE) for e in runnable]
+    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers)):
         if isinstance(envelope, str):  # one engine's failing study must not take the page down
             log(f"studies: convergence of {engine} failed: {envelope}")
             continue
@@ -142,6 +176,13 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
     out["envelope"] = envelopes  # the same ladders over the quick envelope: the recommendations
     timings["convergence"] = time.perf_counter() - tic
     log(f"studies: quick convergence ladders ({', '.join(studies)}) in {timings['convergence']:.1f} s")
+    mine = user_scenarios(loaded)
+    if mine:  # the answer for the user's own product: the same ladders over their scenarios
+        tic = time.perf_counter()
+        out["user_envelope"] = user_envelopes(mine, runnable, workers, log)
+        timings["user_envelope"] = time.perf_counter() - tic
+        log(f"studies: quick ladders over your {min(len(mine), USER_ENVELOPE_MAX)} scenario(s) in "
+            f"{timings['user_envelope']:.1f} s")
 
     tic = time.perf_counter()
     design_engines = [REFERENCE_ENGINE]
@@ -212,4 +253,5 @@ __all__ = [
     "SweepCase", "SweepResult", "run_case", "run_sweep", "load_store", "parse_grid", "sweep_cli", "sweep_benchmark",
     "quick_studies", "generic_ladder", "ladder_for", "peak_root_stress", "ENVELOPE", "EnvelopeStudy",
     "envelope_study", "DamageBoundary", "BoundaryPoint", "damage_boundary", "CushionCheck", "cushion_check",
+    "user_scenarios", "user_envelopes",
 ]
