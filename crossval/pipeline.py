@@ -277,6 +277,7 @@ def run_all(reports_dir="reports", scenarios=None, engine_names=None, strict=Fal
         return _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, check, require)
 
 
+
 def reports_lock(reports_dir):
     """The exclusive, non-blocking lock of ``all`` on its reports folder (``DIR/.crossval.lock``, an ``flock``
     released when the process ends, killed or not); :meth:`~crossval.io.FolderLock.acquire` raises the one-line
@@ -317,30 +318,40 @@ def _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, 
                     capabilities={n: engines.get(n).CAPABILITIES for n in status})
     from .engines.base import LIMITS
 
-    # one task per (scenario, engine), the longest first, so no worker is left with a long drop at the end
-    tasks = [(scn, name, _settings_for(scn, name, None, scn.group == "baseline"), f"[{i}/{len(loaded)}] ",
-              dict(LIMITS), cfc) for i, scn in enumerate(loaded, 1) for name in _ordered(runnable)]
-    order = sorted(range(len(tasks)), key=lambda k: -_cost_hint(tasks[k][0], tasks[k][1]))
-    done = parallel_map(_engine_task, [tasks[k] for k in order], workers)
-    results: dict[str, dict[str, EngineRun]] = {scn.name: {} for scn in loaded}
-    for k, run in sorted(zip(order, done)):
-        results[tasks[k][0].name][tasks[k][1]] = run
-    for scn in loaded:
-        runset.runs[scn.name] = assemble(scn, results[scn.name], cfc)
-    if committed is not None:
-        found = stale_pages(reports, committed) + differences(committed, results_document(runset))
-        for line in found:
-            print(f"DIFFERS {line}")
-        print(f"all --check: {len(found)} difference(s) between {reports}/results.json and a fresh run "
-              f"({time.perf_counter() - start:.0f} s)")
-        return 1 if found else 0
-    runset.paper = paper_study(runset, runnable, quick=quick)
-    if not quick:
-        from . import studies
+    try:  # an interrupt while computing stops at once (parallel_map) and leaves the folder as it was
+        # one task per (scenario, engine), the longest first, so no worker is left with a long drop at the end
+        tasks = [(scn, name, _settings_for(scn, name, None, scn.group == "baseline"), f"[{i}/{len(loaded)}] ",
+                  dict(LIMITS), cfc) for i, scn in enumerate(loaded, 1) for name in _ordered(runnable)]
+        order = sorted(range(len(tasks)), key=lambda k: -_cost_hint(tasks[k][0], tasks[k][1]))
+        done = parallel_map(_engine_task, [tasks[k] for k in order], workers)
+        results: dict[str, dict[str, EngineRun]] = {scn.name: {} for scn in loaded}
+        for k, run in sorted(zip(order, done)):
+            results[tasks[k][0].name][tasks[k][1]] = run
+        for scn in loaded:
+            runset.runs[scn.name] = assemble(scn, results[scn.name], cfc)
+        if committed is not None:
+            found = stale_pages(reports, committed) + differences(committed, results_document(runset))
+            for line in found:
+                print(f"DIFFERS {line}")
+            print(f"all --check: {len(found)} difference(s) between {reports}/results.json and a fresh run "
+                  f"({time.perf_counter() - start:.0f} s)")
+            return 1 if found else 0
+        runset.paper = paper_study(runset, runnable, quick=quick)
+        if not quick:
+            from . import studies
 
-        runset.studies = studies.quick_studies(loaded, runnable, runset, log=log, workers=workers)
-    written = report.write_reports(runset, reports)
-    written.append(write_results(runset, reports))
+            runset.studies = studies.quick_studies(loaded, runnable, runset, log=log, workers=workers)
+    except KeyboardInterrupt:
+        log(f"interrupted before anything was written: {reports}/ is as it was; run the same command again "
+            "(it starts afresh)" if not check else "interrupted: nothing was compared")
+        raise
+    try:
+        written = report.write_reports(runset, reports)
+        written.append(write_results(runset, reports))
+    except KeyboardInterrupt:
+        log(f"interrupted while writing {reports}/: each file there is whole, but some pages are this run's and "
+            "the rest (results.json among them) the previous run's; run the same command again")
+        raise
     total = time.perf_counter() - start
     log(f"wrote {len(written)} files to {reports}/ in {total:.1f} s total")
     failures = runset.failures()

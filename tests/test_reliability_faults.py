@@ -345,6 +345,32 @@ def test_a_killed_all_leaves_no_process(tmp_path, how):
     assert code == (130 if how == signal.SIGTERM else -how)
 
 
+@linux_only
+def test_an_interrupted_all_stops_the_running_drops_at_once_and_writes_nothing(tmp_path):
+    """``all`` keeps nothing of an interrupted computation, so its first SIGTERM stops the running drops (fem-nl's
+    longest, physical_drop, would run for a minute) instead of finishing them, and says what it left: checked on
+    what it says and writes (no "finishing N running case(s)", no page), not on a clock."""
+    reports = tmp_path / "r"
+    proc = _start(["all", "--quick", "--workers", "2", "--engines", "fem-nl", "--scenario", "physical_drop",
+                   "--scenario", "large_deflection", "--reports", str(reports)], tmp_path)
+    family: set[int] = set()
+    try:
+        _wait_for(lambda: len(_descendants(proc.pid)) >= 3, 60, "the scenario workers")
+        time.sleep(1.0)
+        family = _descendants(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=120)  # a hang guard only
+    finally:
+        proc.kill()
+        proc.wait()
+        for pid in _alive(family):
+            os.kill(pid, signal.SIGKILL)
+    err = (tmp_path / "stderr").read_text()
+    assert code == 130
+    assert "finishing" not in err and "interrupted before anything was written" in err, err
+    assert not list(reports.glob("*.md")) and not (reports / "results.json").exists()
+
+
 def test_an_interrupted_sweep_resumes_from_its_store(tmp_path):
     """A real interruption: SIGINT to a running sweep, then the same command runs only the missing cases."""
     proc, store, _ = _started_sweep(tmp_path, stored=6)

@@ -163,7 +163,8 @@ def _terminate(workers) -> None:
             pass
 
 
-def _pool_round(context, function, items: Sequence, batch: list[int], width: int, state, on_done) -> list[int]:
+def _pool_round(context, function, items: Sequence, batch: list[int], width: int, state, on_done,
+                finish_running: bool = True) -> list[int]:
     """One process pool over ``items[batch]``; returns the indexes lost to a worker that died (a broken pool)."""
     if state is not None:
         for i in batch:
@@ -200,6 +201,8 @@ def _pool_round(context, function, items: Sequence, batch: list[int], width: int
         for future in futures:
             future.cancel()
         running = [f for f in futures if f not in delivered and not f.cancelled()]
+        if not finish_running:  # nothing would keep them: stop at once
+            raise
         log(f"interrupted: finishing {len(running)} running case(s); interrupt again to stop now")
         try:
             for future in concurrent.futures.as_completed(running):
@@ -215,12 +218,14 @@ def _pool_round(context, function, items: Sequence, batch: list[int], width: int
     return lost
 
 
-def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, Any, str], None]) -> None:
+def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, Any, str], None],
+              finish_running: bool = True) -> None:
     """``function`` over ``items`` on a process pool; ``on_done(index, value, failure)`` as each one finishes.
 
     On Ctrl-C (or SIGTERM inside :func:`sigterm_as_interrupt`) the cases not started are cancelled, the running
     ones (one per worker) finish and are handed to ``on_done`` (so a store keeps them), then KeyboardInterrupt is
-    raised; a second interrupt stops at once (the workers are terminated). Workers exit by themselves when this
+    raised; a second interrupt stops at once (the workers are terminated). ``finish_running=False`` (a caller that
+    keeps nothing of an interrupted map): the first interrupt stops at once. Workers exit by themselves when this
     process dies (see :func:`_exit_with`).
 
     A worker dying under a case (segfault, out-of-memory kill) breaks a process pool: the cases that were
@@ -248,7 +253,7 @@ def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, A
         alone = [i for i in pending if i in suspects]
         batch = (alone if state is None else alone[:1]) if alone else pending
         width = 1 if alone else max(1, min(workers, len(batch)))
-        lost = _pool_round(context, function, items, batch, width, state, done)
+        lost = _pool_round(context, function, items, batch, width, state, done, finish_running)
         if lost:
             if state is not None:
                 started = [i for i in lost if state[i] == 1]
@@ -272,7 +277,8 @@ def parallel_map(function, items, workers: int) -> list:
     """``[function(item) for item in items]`` on ``workers`` processes (in order; 1: in this process).
 
     The pool of :func:`local_map`: one BLAS thread per worker, workers that exit when this process dies, SIGTERM
-    handled like Ctrl-C. A failed item raises RuntimeError with its reason.
+    handled like Ctrl-C. A failed item raises RuntimeError with its reason. Nothing of an interrupted map is
+    returned, so an interrupt stops the running items at once (``finish_running=False``).
     """
     items = list(items)
     if workers <= 1 or len(items) <= 1:
@@ -285,7 +291,7 @@ def parallel_map(function, items, workers: int) -> list:
             failures[index] = failure
         out[index] = value
 
-    local_map(function, items, min(workers, len(items)), done)
+    local_map(function, items, min(workers, len(items)), done, finish_running=False)
     if failures:
         index = min(failures)
         raise RuntimeError(f"worker failed on item {index}: {failures[index]}")
