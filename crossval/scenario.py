@@ -268,7 +268,7 @@ class Excitation:
     before it strikes the programmer, as the package does before it strikes the floor).
     """
 
-    kind: str = "drop"
+    kind: str = "drop"  #: "drop" (onto the cushion) or "half-sine" (a prescribed shock-machine pulse)
     peak: float = 0.0  #: half-sine peak acceleration [m/s^2]
     duration: float = 0.0  #: half-sine duration [s]
 
