@@ -1,5 +1,5 @@
 """Command line: ``python -m crossval {list,run,modes,compare,all,bench,reliability,sweep,srs,dbc,baseline,converge,
-scales}``.
+scales,new,check}``.
 
 Results go to stdout (text, or with ``--json`` one JSON document with the header of ``crossval.output``),
 progress and warnings to stderr. Exit codes, the same for every command: 2 for a usage error or bad input (one
@@ -576,6 +576,80 @@ def cmd_scales(args) -> int:
     return 1 if args.strict and not study.acceptable else 0
 
 
+def cmd_new(args) -> int:
+    """``crossval new NAME [--like SCENARIO]``: a commented scenario file with every key, ready to edit."""
+    import re
+
+    from .io import atomic_write_text
+    from .scenario_keys import template
+
+    path = Path(args.name if args.name.endswith(".toml") else f"{args.name}.toml")
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", path.stem):
+        raise CrossvalError(f"new: {args.name!r} is not a scenario name (letters, digits, _ . -); choose another")
+    if path.exists():
+        raise CrossvalError(f"new: {path} exists; choose another name or remove it first")
+    like = scenario_mod.load(args.like)
+    check_writable(path, "new")
+    atomic_write_text(path, template(like, path.stem))
+    print(f"wrote {path} (every key, from {like.name}); edit it, then: python -m crossval check {path}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    """``crossval check SCENARIO``: the file validated, and what a user should sanity-check, without a run."""
+    from .reference.limits import check_representable, estimates
+    from .validity import envelope_quantities
+
+    scn = _load(args)
+    check_representable(scn)
+    numbers = estimates(scn)
+    quantities = envelope_quantities(scn)
+    support = {}
+    for name in engines.names():
+        engine = engines.get(name)
+        ok, why = engine.supports(scn)
+        outside = [f"{key} {quantities[key]:.4g} outside [{low:.4g}, {high:.4g}]"
+                   for key, (low, high) in engine.VALIDATED.items() if not low <= quantities[key] <= high]
+        support[name] = {"models_it": ok, "reason": why, "defaults_validated": not outside, "outside": outside}
+    margin = 1 - numbers["quasi_static_stress_pa"] / scn.beam.allowable_stress
+    if args.json:
+        output.emit("check", {"scenario": scn.name, "source": scn.source, "valid": True, "estimates": numbers,
+                              "allowable_pa": scn.beam.allowable_stress, "quasi_static_margin": margin,
+                              "engines": support})
+        return 0
+    g = 9.80665
+    f_main = numbers["main_body_frequency_hz"]
+    lines = [
+        ("first beam frequency", f"{numbers['first_beam_frequency_hz']:.4g} Hz"),
+        ("main-body frequency", f"{f_main:.4g} Hz" if f_main == f_main else "– (a measured curve: it changes along "
+                                                                          "the stroke)"),
+        ("impact velocity", f"{numbers['impact_velocity_m_s']:.4g} m/s"),
+        ("cushion compression", f"{1e3 * numbers['compression_m']:.4g} mm" if numbers["compression_m"] < float("inf")
+         else "beyond the curve's end: the drop's energy is more than the curve stores (the run will fail there)"),
+        ("peak deceleration", f"{numbers['peak_deceleration_m_s2']:.4g} m/s^2 ({numbers['peak_deceleration_m_s2'] / g:.3g} g)"),
+        ("static tip deflection (1 g)", f"{1e3 * numbers['static_deflection_m']:.4g} mm"),
+        ("quasi-static root stress", f"{numbers['quasi_static_stress_pa'] / 1e6:.4g} MPa against the allowable "
+                                     f"{scn.beam.allowable_stress / 1e6:.4g} MPa (margin {100 * margin:+.0f} %): the "
+                                     "order of the answer; a short impact can amplify it up to ~2x"),
+        ("slenderness L/c", f"{numbers['slenderness']:.4g} (a beam for L/c >= 10)"),
+        ("frequency ratio f1 / f_main", f"{numbers['frequency_ratio']:.4g}" if numbers["frequency_ratio"] ==
+         numbers["frequency_ratio"] else "–"),
+    ]
+    print(f"{scn.name} ({scn.source or 'overrides'}): valid; closed-form estimates, no engine run:")
+    for label, text in lines:
+        print(f"  {label:28s} {text}")
+    models = [n for n, v in support.items() if v["models_it"]]
+    print(f"  engines that model it: {', '.join(models)}")
+    for name, v in support.items():
+        if not v["models_it"]:
+            print(f"  {name} does not: {v['reason']}")
+    outside = {n: v["outside"] for n, v in support.items() if v["models_it"] and v["outside"]}
+    if outside:
+        print("  outside the envelope where their defaults were shown to converge (run `crossval converge` first): "
+              + "; ".join(f"{n} ({', '.join(o)})" for n, o in outside.items()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"crossval {__version__}",
@@ -756,6 +830,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exit 1 unless every engine passes or refuses in one line on every similar case (on the "
                         "beam alone 100x stiffer: or fails flagged outside its validated envelope)")
     p.set_defaults(func=cmd_scales)
+
+    p = sub.add_parser("new", help="write a scenario file with every key, its unit and default, ready to edit")
+    p.add_argument("name", help="the new scenario's name (NAME.toml is written here) or a path ending in .toml")
+    p.add_argument("--like", default="hao_chen_2015", help="the scenario whose values it starts from")
+    p.set_defaults(func=cmd_new)
+
+    p = sub.add_parser("check", help="validate a scenario file and print what to sanity-check, without a run")
+    scenario_args(p)
+    json_arg(p, "the estimates and which engines model it")
+    p.set_defaults(func=cmd_check)
     return parser
 
 

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import json
 import math
 import re
+from pathlib import Path
 
 from . import scenario as model
 
@@ -107,3 +109,43 @@ def markdown_table() -> str:
 
 if __name__ == "__main__":
     print(markdown_table(), end="")
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    return json.dumps(str(value))  # a TOML basic string: JSON's escapes are TOML's
+
+
+def template(like: model.Scenario, name: str) -> str:
+    """A scenario file with every key, its value taken from ``like`` (after its ``extends``), its unit and meaning
+    and what it may be, ready to edit (``crossval new``). A curve is named by its absolute path (the new file
+    lives elsewhere)."""
+    data = model.to_dict(like)
+    rows = {row["key"]: row for row in key_table()}
+    lines = [f"# {name}: written by `crossval new` from the scenario {like.name}; every key with its unit, default and "
+             "allowed values", "# (docs/scenarios.md). Edit the values; `crossval check THIS_FILE` validates it and "
+             "prints what to sanity-check.", ""]
+
+    def line(key: str, value) -> str:
+        row = rows[key]
+        default = row["default"]
+        said = "required" if default == "required" else f"default {_toml_value(default)}"
+        return (f"{key.rpartition('.')[2]} = {_toml_value(value)}  # {row['meaning']} ({said}; allowed: "
+                f"{row['allowed'].replace('`', '')})")
+
+    lines.append(f"description = {_toml_value(data.get('description') or f'{name}: describe the product here')}")
+    lines.append(line("coupling", data.get("coupling", "two-way")))
+    for section in model._SECTIONS:
+        values = data.get(section, {})
+        lines += ["", f"[{section}]"]
+        for key in (k for k in rows if k.startswith(section + ".")):
+            field = key.split(".", 1)[1]
+            value = values.get(field, rows[key]["default"])
+            if key == "cushion.curve" and value:
+                value = str((Path(like.source).parent / value).resolve()) if like.source else value
+            lines.append(line(key, value))
+    lines += ["", "# Optional tables (docs/scenarios.md):"] + [f"# {text}" for text in FREE_TABLES.values()]
+    return "\n".join(lines) + "\n"

@@ -87,6 +87,7 @@ def _header(document: dict, command: str) -> None:
     ("sweep", ["sweep", "hao_chen_2015", "--grid", "drop.height=1,2", *CHEAP, "--workers", "1", "--no-progress"]),
     ("converge", ["converge", "hao_chen_2015", "--engine", "fem", "--quick"]),
     ("baseline", ["baseline", "check", "hao_chen_2015", "--engines", "fem"]),
+    ("check", ["check", "tabulated_cushion"]),
 ])
 def test_every_command_json_has_the_same_header_and_is_strict(command, argv, uncertain):
     proc = cli(*[uncertain if a is None else a for a in argv], "--json")
