@@ -172,16 +172,43 @@ def cmd_run(args) -> int:
         log(w.line())
     if args.csv:
         result.to_csv(args.csv)
+    answer = _run_answer(scn, result)
     if args.json:
         output.emit("run", {**result.summary(), **(uncertainty_json(uncertainty) if uncertainty else {}),
-                            "warnings": validity.warnings_json(warnings)})
+                            **answer, "warnings": validity.warnings_json(warnings)})
     else:
-        print(f"{scn.name} on {result.engine} ({result.wall_time_s:.3f} s wall)")
+        print(f"{scn.name} on {result.engine} ({result.wall_time_s:.3f} s wall); signs: downward positive, so the "
+              "cushion's push on the body is main_acc < 0 (docs/physics.md)")
         for name, peak in result.peaks().items():
             unit = result.units()[name]
             u = f" ± {uncertainty[name].u:.2e}" if name in uncertainty else ""
             print(f"  {name:14s} peak {peak.value: .6e}{u} {unit:6s} at t = {peak.time * 1e3:.3f} ms")
+        if answer.get("compression"):
+            c = answer["compression"]
+            print(f"  cushion compression  {1e3 * c['value']:.4g} mm at t = {1e3 * c['time']:.3f} ms (the largest "
+                  "main_disp: where the window ends the body may be in flight)")
+        if answer.get("stress"):
+            s = answer["stress"]
+            verdict = "below it" if s["margin"] >= 0 else "EXCEEDS it"
+            print(f"  root stress |peak|   {s['peak_pa'] / 1e6:.4g} MPa against the allowable "
+                  f"{s['allowable_pa'] / 1e6:.4g} MPa: margin {100 * s['margin']:+.1f} % ({verdict})")
     return 0
+
+
+def _run_answer(scn, result) -> dict:
+    """What ``run`` says beyond the peaks: the cushion's largest compression (not main_disp's largest magnitude,
+    which the window's end can hold while the body flies) and the root stress against the allowable."""
+    import numpy as np
+
+    out = {}
+    if result.provides("main_disp") and not scn.excitation.prescribed:
+        i = int(np.argmax(result["main_disp"]))
+        out["compression"] = {"value": float(max(result["main_disp"][i], 0.0)), "time": float(result.time[i])}
+    if result.provides("root_stress"):
+        peak = result.peak("root_stress").abs
+        out["stress"] = {"peak_pa": peak, "allowable_pa": scn.beam.allowable_stress,
+                         "margin": 1 - peak / scn.beam.allowable_stress}
+    return out
 
 
 def cmd_modes(args) -> int:
@@ -277,6 +304,10 @@ def cmd_compare(args) -> int:
                        cfc=check_cfc(args.cfc), require=require)
 
 
+#: the standard acceleration of gravity [m/s^2] (ISO 80000-3), for accelerations shown in g
+STANDARD_GRAVITY = 9.80665
+
+
 def cmd_srs(args) -> int:
     """``crossval srs``: the maximax shock response spectrum of one engine's drop."""
     from .pipeline import SRS_CHANNELS, shock_channel
@@ -306,9 +337,10 @@ def cmd_srs(args) -> int:
                             "pseudo_velocity": spectrum.pseudo_velocity.tolist(),
                             "accurate": spectrum.accurate.tolist()})
     else:
+        scale = 1.0 / STANDARD_GRAVITY if args.units == "g" else 1.0
         print(f"{scn.name} on {args.engine}: maximax SRS of {args.channel}, Q = {args.q:g}, {filter_text(cfc)}")
         for f, a, ok in zip(spectrum.frequencies, spectrum.maximax, spectrum.accurate):
-            print(f"  {f:10.2f} Hz  {a:12.5g} m/s^2{'' if ok else '  (under-sampled)'}")
+            print(f"  {f:10.2f} Hz  {a * scale:12.5g} {args.units}{'' if ok else '  (under-sampled)'}")
     return 0
 
 
@@ -617,7 +649,7 @@ def cmd_check(args) -> int:
                               "allowable_pa": scn.beam.allowable_stress, "quasi_static_margin": margin,
                               "engines": support})
         return 0
-    g = 9.80665
+    g = STANDARD_GRAVITY
     f_main = numbers["main_body_frequency_hz"]
     lines = [
         ("first beam frequency", f"{numbers['first_beam_frequency_hz']:.4g} Hz"),
@@ -782,6 +814,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q", type=float, default=10.0, help="amplification Q = 1 / (2 zeta)")
     p.add_argument("--low", type=float, default=10.0, help="lowest natural frequency [Hz]")
     p.add_argument("--high", type=float, default=10_000.0, help="highest natural frequency [Hz]")
+    p.add_argument("--units", choices=("m/s^2", "g"), default="m/s^2",
+                   help="the text's unit of acceleration (--json is SI, m/s^2); g = 9.80665 m/s^2")
     p.add_argument("--cfc", type=int, default=None, help=CFC_HELP)
     json_arg(p, "the spectrum")
     p.set_defaults(func=cmd_srs)

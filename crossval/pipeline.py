@@ -534,8 +534,9 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
             req_text = f"{100 * req['rel']:.3g} %" + (f" + {req['abs']:.3g} {c['unit']}" if req["abs"] else "")
             judged = (f" (required {req_text}{u_text}) {c['verdict']}; claim {100 * c['claim']['rel']:.2f} % "
                       f"{'held' if c['claim_held'] else 'BROKEN'}") if compared else " (informative)"
+            rating = f"ISO R {iso['R']:.3f} {iso['grade']}" if iso else "ISO R – (rated on the compared channels only)"
             print(f"  {channel:13s} peak err {100 * c['peak_error']:8.4f} %{judged}  NRMSE {100 * c['nrmse']:7.4f} %"
-                  f"  ISO R {iso['R'] if iso else float('nan'):.3f} {iso['grade'] if iso else ''}")
+                  f"  {rating}")
         for channel in item["not_provided"]:
             print(f"  {channel:13s} not provided")
     if out["model_form"]:
