@@ -25,7 +25,7 @@ default_to_one_blas_thread()  # before numpy loads; a user's own setting wins (m
 from pathlib import Path  # noqa: E402
 
 from . import __version__, engines, output, scenario as scenario_mod  # noqa: E402
-from .errors import CrossvalError  # noqa: E402
+from .errors import CrossvalError, ScenarioErrors  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
 from .result import CHANNELS, COMPARED, settings_text  # noqa: E402
@@ -985,6 +985,10 @@ def main(argv: list[str] | None = None) -> int:
         code = args.func(args)
         sys.stdout.flush()  # a closed pipe or a full disk shows here, not in the interpreter's exit flush
         return code
+    except ScenarioErrors as exc:  # every mistake of a scenario file, one line each
+        for problem in exc.problems:
+            _error(problem)
+        return 2
     except CrossvalError as exc:
         _error(exc)
         return 2

@@ -9,6 +9,14 @@ class ScenarioError(CrossvalError):
     """A scenario file or override is malformed, incomplete or unphysical."""
 
 
+class ScenarioErrors(ScenarioError):
+    """Several problems of one scenario file, found in one pass: the CLI prints one line for each."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("; ".join(self.problems))
+
+
 class SettingsError(CrossvalError):
     """An engine setting is unknown, of the wrong type or unstable."""
 

@@ -31,7 +31,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import EngineFailure, ScenarioError
+from .errors import EngineFailure, ScenarioError, ScenarioErrors
 
 def _shipped_dir() -> Path:
     """The scenarios shipped with the package: ``crossval/models`` when installed, the repository's ``models/``
@@ -438,77 +438,120 @@ def _coerce(key: str, value: Any, annotation: str) -> Any:
 
 
 def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "") -> Scenario:
-    """Build and validate a scenario from a nested dict (as read from TOML)."""
+    """Build and validate a scenario from a nested dict (as read from TOML). Every mistake of the file is found in
+    one pass: one problem raises a ScenarioError, several a :class:`ScenarioErrors` listing each (one line each,
+    naming the key and the fix). With a ``cushion.curve``, ``k0`` and ``e`` are not required (the curve is the
+    law): ``k0`` then defaults to the curve's first slope and ``e`` to 0 (the automatic steps' main-body estimate)."""
     if not isinstance(data, Mapping):
         raise ScenarioError("scenario: expected a table of sections")
+    problems: list[str] = []
+
+    def attempt(check, *args):
+        try:
+            return check(*args)
+        except ScenarioErrors as exc:
+            problems.extend(exc.problems)
+        except ScenarioError as exc:
+            problems.append(str(exc))
+        return None
+
     for key in data:
         if key not in _SECTIONS and key not in _TOP_KEYS and key not in _FREE_TABLES:
-            raise ScenarioError(f"unknown key '{key}'{_suggest(key)}")
+            problems.append(f"unknown key '{key}'{_suggest(key)}")
     sections = {}
     for section, cls in _SECTIONS.items():
         table = data.get(section, {} if section in _OPTIONAL_SECTIONS else None)
         if table is None:
             missing = sorted(_required(cls))
-            raise ScenarioError(f"missing section [{section}] (needs {', '.join(f'{section}.{m}' for m in missing)})")
+            problems.append(f"missing section [{section}] (needs {', '.join(f'{section}.{m}' for m in missing)})")
+            continue
         if not isinstance(table, Mapping):
-            raise ScenarioError(f"{section}: expected a table, got {table!r}")
+            problems.append(f"{section}: expected a table, got {table!r}")
+            continue
         types = {f.name: f.type for f in fields(cls) if f.name not in _DERIVED or section != "cushion"}
+        complete = True
         for key in table:
             if key not in types and not (section == "cushion" and key in _DERIVED):
-                raise ScenarioError(f"unknown key '{section}.{key}'{_suggest(f'{section}.{key}')}")
-        for key in sorted(_required(cls)):
+                problems.append(f"unknown key '{section}.{key}'{_suggest(f'{section}.{key}')}")
+        required = _required(cls) - ({"k0", "e"} if section == "cushion" and table.get("curve") else set())
+        for key in sorted(required):
             if key not in table:
-                raise ScenarioError(f"missing key '{section}.{key}': add it to the scenario file or pass --set {section}.{key}=VALUE")
-        kwargs = {k: _coerce(f"{section}.{k}", v, types[k]) for k, v in table.items() if k not in _DERIVED}
-        if section == "cushion":
-            kwargs["curve_table"] = _curve_table(table, source)
-        sections[section] = cls(**kwargs)
-    cushion, beam = sections["cushion"], sections["beam"]
-    if cushion.contact not in CONTACT_MODES:
-        raise ScenarioError(f"cushion.contact: must be one of {', '.join(CONTACT_MODES)}, got {cushion.contact!r}")
-    if cushion.extrapolate not in ("none", "linear"):
-        raise ScenarioError(f"cushion.extrapolate: must be none or linear, got {cushion.extrapolate!r}")
-    if beam.section not in SECTIONS:
-        raise ScenarioError(f"beam.section: must be one of {', '.join(SECTIONS)}, got {beam.section!r}")
-    for key in _SECTION_KEYS[beam.section]:
-        if getattr(beam, key) <= 0:
-            raise ScenarioError(f"beam.{key}: a {beam.section} section needs beam.{key} > 0 (got "
-                                f"{getattr(beam, key)!r})")
-    if beam.section == "tube" and beam.inner_radius >= beam.outer_radius:
-        raise ScenarioError(f"beam.inner_radius: must be below beam.outer_radius ({beam.inner_radius:g} >= "
-                            f"{beam.outer_radius:g})")
-    if beam.damping_ratio >= 1:
-        raise ScenarioError(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
+                problems.append(f"missing key '{section}.{key}': add it to the scenario file or pass --set "
+                                f"{section}.{key}=VALUE")
+                complete = False
+        kwargs = {}
+        for k, v in table.items():
+            if k in types and k not in _DERIVED:
+                value = attempt(_coerce, f"{section}.{k}", v, types[k])
+                if value is None:
+                    complete = False
+                kwargs[k] = value
+        if section == "cushion" and complete:
+            table_rows = attempt(_curve_table, table, source)
+            if table_rows is None:
+                complete = False
+            kwargs["curve_table"] = table_rows or ()
+            if table_rows and "k0" not in kwargs:  # the curve is the law; k0 its first slope, for the estimates
+                (x0, f0), (x1, f1) = table_rows[0], table_rows[1]
+                kwargs["k0"] = (f1 - f0) / (x1 - x0) if f1 > f0 else 1.0
+            kwargs.setdefault("e", 0.0)
+        if complete and not any(k not in types for k in table if not (section == "cushion" and k in _DERIVED)):
+            sections[section] = cls(**kwargs)
+    if len(sections) == len(_SECTIONS):  # what needs the whole sections (their own checks passed)
+        cushion, beam = sections["cushion"], sections["beam"]
+        if cushion.contact not in CONTACT_MODES:
+            problems.append(f"cushion.contact: must be one of {', '.join(CONTACT_MODES)}, got {cushion.contact!r}")
+        if cushion.extrapolate not in ("none", "linear"):
+            problems.append(f"cushion.extrapolate: must be none or linear, got {cushion.extrapolate!r}")
+        if beam.section not in SECTIONS:
+            problems.append(f"beam.section: must be one of {', '.join(SECTIONS)}, got {beam.section!r}")
+        else:
+            for key in _SECTION_KEYS[beam.section]:
+                if getattr(beam, key) <= 0:
+                    problems.append(f"beam.{key}: a {beam.section} section needs beam.{key} > 0 (got "
+                                    f"{getattr(beam, key)!r})")
+            if beam.section == "tube" and 0 < beam.inner_radius >= beam.outer_radius > 0:
+                problems.append(f"beam.inner_radius: must be below beam.outer_radius ({beam.inner_radius:g} >= "
+                                f"{beam.outer_radius:g})")
+        if beam.damping_ratio >= 1:
+            problems.append(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
                             "(use a fraction below 1, e.g. 0.02 for 2 %)")
-    _check_excitation(sections["excitation"], sections["drop"])
-    _check_proportions(sections["main_body"], cushion, beam, sections["excitation"], sections["drop"])
-    coupling = _coerce("coupling", data.get("coupling", "two-way"), "str")
-    if coupling not in COUPLING_MODES:
-        raise ScenarioError(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")
+        attempt(_check_excitation, sections["excitation"], sections["drop"])
+        if not problems:  # proportions between inputs mean something only once each input is right
+            attempt(_check_proportions, sections["main_body"], cushion, beam, sections["excitation"],
+                    sections["drop"])
+    coupling = attempt(_coerce, "coupling", data.get("coupling", "two-way"), "str")
+    if coupling is not None and coupling not in COUPLING_MODES:
+        problems.append(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")
     engines = data.get("engines", {})
     if not isinstance(engines, Mapping) or not all(isinstance(v, Mapping) for v in engines.values()):
-        raise ScenarioError("engines: expected tables [engines.NAME] of settings")
+        problems.append("engines: expected tables [engines.NAME] of settings")
     tolerances = data.get("tolerances", {})
     if not isinstance(tolerances, Mapping):
-        raise ScenarioError("tolerances: expected a table")
-    _check_tolerances(tolerances)
-    acceptance = parse_acceptance(data.get("acceptance", {}))
+        problems.append("tolerances: expected a table")
+    else:
+        attempt(_check_tolerances, tolerances)
+    acceptance = attempt(parse_acceptance, data.get("acceptance", {}))
     uncertain = data.get("uncertain", {})
     if not isinstance(uncertain, Mapping):
-        raise ScenarioError('uncertain: expected a table of KEY = { dist = "...", ... }')
-    if uncertain:
+        problems.append('uncertain: expected a table of KEY = { dist = "...", ... }')
+    elif uncertain:
         from .uncertain import parse_uncertain
 
-        parse_uncertain(uncertain)  # one-line ScenarioError naming the key
-    scenario_name = _coerce("name", data.get("name", name), "str")
-    if not NAME_PATTERN.fullmatch(scenario_name):
-        raise ScenarioError(f"name: {scenario_name!r} is not a scenario name (letters, digits, _ and - only; it names "
-                            "the report files): rename the file or set name = \"...\"")
+        attempt(parse_uncertain, uncertain)  # ScenarioErrors naming the key
+    scenario_name = attempt(_coerce, "name", data.get("name", name), "str")
+    if scenario_name is not None and not NAME_PATTERN.fullmatch(scenario_name):
+        problems.append(f"name: {scenario_name!r} is not a scenario name (letters, digits, _ and - only; it names "
+                        "the report files): rename the file or set name = \"...\"")
+    description = attempt(_coerce, "description", data.get("description", ""), "str")
+    group = attempt(_coerce, "group", data.get("group", ""), "str")
+    if problems:
+        _raise(problems)
     return Scenario(
         name=scenario_name,
         coupling=coupling,
-        description=_coerce("description", data.get("description", ""), "str"),
-        group=_coerce("group", data.get("group", ""), "str"),
+        description=description,
+        group=group,
         engines=MappingProxyType({k: MappingProxyType(dict(v)) for k, v in engines.items()}),
         tolerances=MappingProxyType(_freeze(tolerances)),
         acceptance=MappingProxyType(_freeze(acceptance)),
@@ -516,6 +559,14 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         source=source,
         **sections,
     )
+
+
+def _raise(problems: list[str]) -> None:
+    """One problem: a ScenarioError; several: a :class:`ScenarioErrors` holding each (in the file's order, once)."""
+    problems = list(dict.fromkeys(problems))
+    if len(problems) == 1:
+        raise ScenarioError(problems[0])
+    raise ScenarioErrors(problems)
 
 
 def parse_acceptance(table: Any) -> dict[str, dict[str, float]]:
