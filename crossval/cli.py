@@ -129,7 +129,8 @@ def cmd_list(args) -> int:
         caps = engine.CAPABILITIES
         listed.append({"name": name, "available": ok, "info": info, "kinematics": caps.kinematics,
                        "reference": caps.reference, "description": engine.description,
-                       "settings": {k: {"default": v.default, "meaning": v.meaning} for k, v in engine.SETTINGS.items()}})
+                       "settings": {k: {"default": v.default, "meaning": v.meaning}
+                                    for k, v in engine.SETTINGS.items()}})
     if args.json:
         output.emit("list", {"scenarios": scenarios, "engines": listed})
         return 0
@@ -658,7 +659,8 @@ def cmd_check(args) -> int:
         ("impact velocity", f"{numbers['impact_velocity_m_s']:.4g} m/s"),
         ("cushion compression", f"{1e3 * numbers['compression_m']:.4g} mm" if numbers["compression_m"] < float("inf")
          else "beyond the curve's end: the drop's energy is more than the curve stores (the run will fail there)"),
-        ("peak deceleration", f"{numbers['peak_deceleration_m_s2']:.4g} m/s^2 ({numbers['peak_deceleration_m_s2'] / g:.3g} g)"),
+        ("peak deceleration", f"{numbers['peak_deceleration_m_s2']:.4g} m/s^2 "
+                              f"({numbers['peak_deceleration_m_s2'] / g:.3g} g)"),
         ("static tip deflection (1 g)", f"{1e3 * numbers['static_deflection_m']:.4g} mm"),
         ("quasi-static root stress", f"{numbers['quasi_static_stress_pa'] / 1e6:.4g} MPa against the allowable "
                                      f"{scn.beam.allowable_stress / 1e6:.4g} MPa (margin {100 * margin:+.0f} %): the "
@@ -683,7 +685,8 @@ def cmd_check(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="python -m crossval", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"crossval {__version__}",
                         help="print crossval's version and exit")
     _global_options(parser)

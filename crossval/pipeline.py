@@ -323,7 +323,7 @@ def _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, 
         tasks = [(scn, name, _settings_for(scn, name, None, scn.group == "baseline"), f"[{i}/{len(loaded)}] ",
                   dict(LIMITS), cfc) for i, scn in enumerate(loaded, 1) for name in _ordered(runnable)]
         order = sorted(range(len(tasks)), key=lambda k: -_cost_hint(tasks[k][0], tasks[k][1]))
-        done = parallel_map(_engine_task, [tasks[k] for k in order], workers)
+        done = parallel_map(_engine_task, [tasks[k] for k in order], workers, progress="all: drops")
         results: dict[str, dict[str, EngineRun]] = {scn.name: {} for scn in loaded}
         for k, run in sorted(zip(order, done)):
             results[tasks[k][0].name][tasks[k][1]] = run
@@ -534,7 +534,8 @@ def compare_cli(scn: Scenario, engine_names: list[str], settings: dict[str, dict
             req_text = f"{100 * req['rel']:.3g} %" + (f" + {req['abs']:.3g} {c['unit']}" if req["abs"] else "")
             judged = (f" (required {req_text}{u_text}) {c['verdict']}; claim {100 * c['claim']['rel']:.2f} % "
                       f"{'held' if c['claim_held'] else 'BROKEN'}") if compared else " (informative)"
-            rating = f"ISO R {iso['R']:.3f} {iso['grade']}" if iso else "ISO R – (rated on the compared channels only)"
+            rating = (f"ISO R {iso['R']:.3f} {iso['grade']}" if iso
+                      else "ISO R – (rated on the compared channels only)")
             print(f"  {channel:13s} peak err {100 * c['peak_error']:8.4f} %{judged}  NRMSE {100 * c['nrmse']:7.4f} %"
                   f"  {rating}")
         for channel in item["not_provided"]:

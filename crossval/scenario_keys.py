@@ -30,7 +30,8 @@ _LIMITS = {  # what the loader checks beyond a sign and a bound (crossval.scenar
     "beam.damping_ratio": "< 1 (an underdamped first mode)",
     "beam.width": f"at most {model.MAX_WIDTH_RATIO:g} x the length (wider is a plate)",
     "beam.inner_radius": "below outer_radius",
-    "cushion.damping": f"at most {model.MAX_CUSHION_DAMPING_RATIO:g} x critical, 2 sqrt(k m1) at the law's tangent stiffness",
+    "cushion.damping": f"at most {model.MAX_CUSHION_DAMPING_RATIO:g} x critical, 2 sqrt(k m1) at the law's tangent "
+                       "stiffness",
     "cushion.curve": "a CSV of (compression [m], force [N]) rows, increasing; relative to the scenario file",
     "cushion.k0": "not needed with a curve (then the curve's first slope)",
     "cushion.e": "not needed with a curve (then 0)",

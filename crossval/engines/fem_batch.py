@@ -74,10 +74,10 @@ def _error_text(exc: BaseException) -> str:
 
 def exact_steps(scenarios: Sequence[Scenario], dt: Any = "auto") -> np.ndarray:
     """Each member's step as ``FemEngine`` runs it: ``dt`` (a number), or fem's automatic step ``auto_time_step``
-    vectorised (the frequencies of :func:`~crossval.reference.modes.first_bending_frequency_batch` and :func:`~crossval.reference.modes.main_body_frequency_batch`, within 1e-13 of
-    the scalar ones), returned as the step ``solve_fem`` takes, ``duration / round(duration / dt)``, which the
-    1e-13 cannot move unless ``duration / dt`` is within 1e-9 of a half-integer: those members get the scalar
-    ``auto_time_step``. So the members run at exactly the single run's step."""
+    vectorised (the frequencies of ``modes.first_bending_frequency_batch`` and ``modes.main_body_frequency_batch``,
+    within 1e-13 of the scalar ones), returned as the step ``solve_fem`` takes, ``duration / round(duration /
+    dt)``, which the 1e-13 cannot move unless ``duration / dt`` is within 1e-9 of a half-integer: those members get
+    the scalar ``auto_time_step``. So the members run at exactly the single run's step."""
     scenarios = list(scenarios)
     if not scenarios:
         return np.zeros(0)

@@ -140,8 +140,8 @@ def _probe_scheduler(address: str) -> None:
 
 
 def dask_map(function, items: Sequence, workers: int | None, scheduler, on_done, connected=None) -> None:
-    """Same as :func:`crossval.exec.pool.local_map` on a dask.distributed cluster (``scheduler``: address, Client, or None = local;
-    ``connected``: the (client, close) of :func:`connect`, made by the caller).
+    """Same as :func:`crossval.exec.pool.local_map` on a dask.distributed cluster (``scheduler``: address, Client,
+    or None = local; ``connected``: the (client, close) of :func:`connect`, made by the caller).
 
     A dask cluster unpickles and runs whatever tasks it is sent: connect only to a scheduler you trust, on a
     network you trust (dask's TLS/``security`` options are the place for anything else).

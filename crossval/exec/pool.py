@@ -273,25 +273,34 @@ def local_map(function, items: Sequence, workers: int, on_done: Callable[[int, A
         pending = [i for i in pending if i not in finished]
 
 
-def parallel_map(function, items, workers: int) -> list:
+def parallel_map(function, items, workers: int, progress: str | None = None) -> list:
     """``[function(item) for item in items]`` on ``workers`` processes (in order; 1: in this process).
 
     The pool of :func:`local_map`: one BLAS thread per worker, workers that exit when this process dies, SIGTERM
     handled like Ctrl-C. A failed item raises RuntimeError with its reason. Nothing of an interrupted map is
-    returned, so an interrupt stops the running items at once (``finish_running=False``).
+    returned, so an interrupt stops the running items at once (``finish_running=False``). ``progress``: the label of
+    a progress bar over the items (:class:`crossval.exec.progress.Progress`: on a terminal only).
     """
+    from .progress import Progress
+
     items = list(items)
-    if workers <= 1 or len(items) <= 1:
-        return [function(item) for item in items]
-    out: list = [None] * len(items)
-    failures: dict[int, str] = {}
+    with Progress(len(items), 0, progress is not None, progress or "", "task") as bar:
+        if workers <= 1 or len(items) <= 1:
+            out = []
+            for item in items:
+                out.append(function(item))
+                bar.update()
+            return out
+        out = [None] * len(items)
+        failures: dict[int, str] = {}
 
-    def done(index, value, failure):
-        if failure:
-            failures[index] = failure
-        out[index] = value
+        def done(index, value, failure):
+            if failure:
+                failures[index] = failure
+            out[index] = value
+            bar.update()
 
-    local_map(function, items, min(workers, len(items)), done, finish_running=False)
+        local_map(function, items, min(workers, len(items)), done, finish_running=False)
     if failures:
         index = min(failures)
         raise RuntimeError(f"worker failed on item {index}: {failures[index]}")

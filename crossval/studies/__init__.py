@@ -138,7 +138,7 @@ def _damage_boundaries(base: Scenario, loaded: Sequence[Scenario], runnable: Seq
             reference = getattr(runs.get(scn.name), "reference", None)
             tasks.append(("check", scn, REFERENCE_ENGINE, {}, reference))
     boundaries, checks = [], []
-    for task, result in zip(tasks, parallel_map(_boundary_task, tasks, workers)):
+    for task, result in zip(tasks, parallel_map(_boundary_task, tasks, workers, progress="studies: boundaries")):
         if isinstance(result, str):
             log(f"studies: {task[0]} failed: {result}")
         else:
@@ -163,10 +163,10 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
     # the converged references of the set, once per kinematics, shared by every engine of those kinematics
     kinematics = sorted({engines.get(e).CAPABILITIES.kinematics for e in runnable})
     tasks = [(label, scn, k) for label, scn in envelope_scenarios(QUICK_ENVELOPE) for k in kinematics]
-    references = dict(parallel_map(_reference_task, tasks, workers))
+    references = dict(parallel_map(_reference_task, tasks, workers, progress="studies: references"))
     studies, envelopes = {}, {}
     tasks = [(e, references, QUICK_ENVELOPE) for e in runnable]
-    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers)):
+    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers, progress="studies: ladders")):
         if isinstance(envelope, str):  # one engine's failing study must not take the page down
             log(f"studies: convergence of {engine} failed: {envelope}")
             continue

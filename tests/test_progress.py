@@ -1,0 +1,33 @@
+"""The progress bar of long commands (crossval.exec.progress): on a terminal it counts every item once, with its
+rate and ETA; on a pipe or a file it writes nothing (stdout and logs stay clean)."""
+
+from __future__ import annotations
+
+import io
+import sys
+
+from crossval.exec.pool import parallel_map
+from crossval.exec.progress import Progress
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_on_a_terminal_every_item_is_counted(monkeypatch):
+    screen = _Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    assert parallel_map(abs, [-1, -2, 3], 1, progress="all: drops") == [1, 2, 3]
+    text = screen.getvalue()
+    assert "all: drops" in text and "3/3" in text
+
+
+def test_on_a_pipe_nothing_is_written(monkeypatch):
+    pipe = io.StringIO()  # isatty() is False
+    monkeypatch.setattr(sys, "stderr", pipe)
+    with Progress(5, label="sweep") as bar:
+        for _ in range(5):
+            bar.update()
+    assert bar.count == 5 and pipe.getvalue() == ""
+    assert parallel_map(abs, [-1, 2], 1, progress="all: drops") == [1, 2] and pipe.getvalue() == ""
