@@ -351,7 +351,7 @@ class Engine:
     def validate(self, scenario: Scenario, settings: dict) -> None:
         """Raise SettingsError for unusable settings (e.g. an unstable step). Override as needed; engines that
         declare :meth:`plan` call ``super().validate`` to have it checked against :data:`LIMITS`."""
-        plan = self.plan(scenario, settings)
+        plan = self.run_plan(scenario, settings)
         if plan is not None:
             check_plan(self.name, plan, scenario, STEP_SETTING)
 
@@ -368,8 +368,21 @@ class Engine:
         raise SettingsError(f"{self.name}: no automatic time step; give {STEP_SETTING} in seconds")
 
     def plan(self, scenario: Scenario, settings: dict) -> RunPlan | None:
-        """Steps, state size, stored samples and memory of a run, before it starts; None: not estimated."""
+        """Steps, state size, stored samples and the bytes of the arrays a run stores, before it starts; None: not
+        estimated."""
         return None
+
+    #: a run's measured peak memory over its plan's count of stored bytes (``tracemalloc``'s peak of the run's
+    #: allocations over ``plan().memory_bytes``: solver temporaries, the history's copies); measured per engine on
+    #: 0.1-0.4 s windows of two scenarios, stable within 5 %, and rounded up (tests/test_memory_plan.py)
+    MEMORY_FACTOR: float = 1.0
+
+    def run_plan(self, scenario: Scenario, settings: dict) -> RunPlan | None:
+        """:meth:`plan` with its memory scaled to the run's peak (:data:`MEMORY_FACTOR`): what the limits check."""
+        plan = self.plan(scenario, settings)
+        if plan is None:
+            return None
+        return dataclasses.replace(plan, memory_bytes=plan.memory_bytes * self.MEMORY_FACTOR)
 
     # ---------------------------------------------------------------------------------------------- run
     def run(self, scenario: Scenario, overrides: Mapping[str, Any] | None = None) -> TimeHistory:

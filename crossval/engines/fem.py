@@ -72,6 +72,8 @@ class FemEngine(Engine):
     """Hermite cubic beam FEM on the main body, nonlinear cushion, exact-modal or Newmark stepping."""
 
     name = "fem"
+    #: measured peak / plan: 1.82-1.90 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 2.0
     description = "in-house Hermite beam FEM, linear (small-deflection reference)"
     SETTINGS = {
         "n_elements": Setting(16, "Hermite beam elements"),

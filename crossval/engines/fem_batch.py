@@ -138,7 +138,7 @@ def member_refusals(engine, scenarios: Sequence[Scenario], settings: Mapping[str
     if resolved is None:
         flagged[:] = True
     else:
-        plan = engine.plan(scenarios[next(i for i in checked if not errors[i])], resolved)
+        plan = engine.run_plan(scenarios[next(i for i in checked if not errors[i])], resolved)
         bytes_per_step = plan.memory_bytes / (plan.steps + 1)
         m = np.array([s.main_body.mass for s in scenarios], float)
         k0 = np.array([s.cushion.k0 for s in scenarios], float)

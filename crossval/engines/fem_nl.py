@@ -21,6 +21,8 @@ class FemNlEngine(Engine):
     """Large-rotation Kirchhoff rod (absolute nodal coordinates) on the main body: the large-rotation reference."""
 
     name = "fem-nl"
+    #: measured peak / plan: 3.64-3.67 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 3.9
     description = "in-house large-rotation beam (geometrically exact Kirchhoff rod, EA), large-rotation reference"
     SETTINGS = {
         "n_elements": Setting(solver.DEFAULT_ELEMENTS, "cubic rod elements (positions and slopes per node)"),

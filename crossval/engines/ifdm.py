@@ -241,6 +241,8 @@ class IfdmEngine(Engine):
     """The paper's implicit finite-difference beam with the main body by Runge-Kutta (section 2.1.2, 2.2)."""
 
     name = "ifdm"
+    #: measured peak / plan: 2.00-2.05 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 2.2
     description = "in-house implicit finite differences + RK4 (the paper's second method), linear"
     SETTINGS = {
         "n_segments": Setting(20, "finite-difference segments along the beam"),

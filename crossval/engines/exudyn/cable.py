@@ -90,6 +90,8 @@ class ExudynEngine(ExudynBase):
     """ANCF cable beam in Exudyn on a main-body node, cushion by a symbolic user function."""
 
     name = "exudyn"
+    #: measured peak / plan: 1.20-1.22 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 1.3
     description = "Exudyn: 2D ANCF cable elements, cushion by symbolic user function, generalized-alpha"
     SETTINGS = {
         "n_elements": Setting(8, "ANCF cable elements along the beam"),

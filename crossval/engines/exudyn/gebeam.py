@@ -211,6 +211,8 @@ class ExudynGebeamEngine(ExudynBase):
     """Geometrically exact (Reissner) 2D beam in Exudyn on the main-body node, clamp by coordinate constraints."""
 
     name = "exudyn-gebeam"
+    #: measured peak / plan: 1.04-1.05 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 1.15
     description = "Exudyn: 2D geometrically exact (Reissner) beam elements, shear stiff by default, generalized-alpha"
     SETTINGS = {
         "n_elements": Setting(8, "Reissner beam elements along the beam"),

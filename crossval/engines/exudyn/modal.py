@@ -176,6 +176,8 @@ class ExudynModalEngine(ExudynBase):
     """Modally reduced flexible body (ObjectFFRFreducedOrder, clamped modes of crossval's Hermite beam) in Exudyn."""
 
     name = "exudyn-modal"
+    #: measured peak / plan: 1.40-1.51 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 1.6
     description = "Exudyn: floating-frame modal body (clamped modes of the Hermite beam), generalized-alpha"
     SETTINGS = {
         "n_modes": Setting(4, "clamped modes kept in the modal body"),

@@ -405,6 +405,8 @@ class MujocoEngine(MujocoBase):
     """Hinge-linked rigid-link chain in MuJoCo with calibrated joint stiffness and a cushion actuator."""
 
     name = "mujoco"
+    #: measured peak / plan: 2.51-2.53 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 2.7
     description = "MuJoCo: rigid-link chain with spring hinges, cushion by actuator callback"
     SETTINGS = {
         "links": Setting(10, "number of rigid links N", minimum=2),

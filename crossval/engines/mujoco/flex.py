@@ -406,6 +406,8 @@ class FlexEngine(MujocoBase):
     """MuJoCo's 1-D flexcomp cable (discrete elastic rod bending from E and r), tip mass, cushion actuator."""
 
     name = "mujoco-flex"
+    #: measured peak / plan: 1.39-1.47 (tracemalloc; Engine.MEMORY_FACTOR)
+    MEMORY_FACTOR = 1.6
     description = "MuJoCo: native 1-D flexcomp cable, bending from E and I (no tuned stiffness), cushion actuator"
     SETTINGS = {
         "segments": Setting(20, "number of flex segments (edges) along the beam", minimum=2),
