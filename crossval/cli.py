@@ -374,7 +374,7 @@ def cmd_dbc(args) -> int:
             return 1
     boundaries, failed = [], False
     for name in names:
-        boundary = damage_boundary(scn, name, settings.get(name), durations, args.count)
+        boundary = damage_boundary(scn, name, settings.get(name), durations, args.count, progress=True)
         failed |= bool(boundary.failures)
         boundaries.append(boundary)
     check = None
@@ -459,7 +459,13 @@ def cmd_baseline(args) -> int:
     drifted = failed = 0
     replaced: set[str] = set()
     pairs: list[dict] = []
+    from .exec.progress import Progress
+
+    count = len(names or scenario_mod.shipped_scenarios()) * len(wanted or [n for n, (ok, _) in
+                                                                            engines.available().items() if ok])
+    bar = Progress(count, 0, True, f"baseline {args.action}", "run")  # closed below, or with the process
     for scenario_name, engine, outcome in baseline.runs(names, wanted):
+        bar.update()
         if outcome.unsupported:
             continue  # the engine does not model this scenario: nothing to store or check
         if not outcome.ok:
@@ -490,6 +496,7 @@ def cmd_baseline(args) -> int:
             if not drift.passed or args.verbose:
                 say(line)
         drifted += not drift.passed
+    bar.close()
     if args.action == "update":
         say(f"baselines written to {baseline.baseline_dir()}")
         code = 1 if failed else 0
@@ -540,7 +547,7 @@ def cmd_converge(args) -> int:
         return _converge_envelope(args)
     log(f"converge {scn.name} on {args.engine} ({'quick' if args.quick else 'full'} ladder) against the converged "
         f"{engines.reference_for(args.engine)} ...")
-    study = convergence_study(scn, args.engine, "quick" if args.quick else "full", log=log)
+    study = convergence_study(scn, args.engine, "quick" if args.quick else "full", log=log, progress=True)
     if args.json:
         output.emit("converge", study.to_dict())
     else:

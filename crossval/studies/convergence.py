@@ -14,6 +14,7 @@ import numpy as np
 from .. import engines
 from ..compare import requirements
 from ..engines.base import STEP_SETTING
+from ..exec.progress import Progress
 from ..errors import CrossvalError
 from ..result import COMPARED, TimeHistory, jsonable, settings_text
 from ..scenario import Scenario
@@ -240,7 +241,7 @@ def recommend(points: Sequence[LadderPoint],
 
 
 def convergence_study(scn: Scenario, engine: str, ladder=None, reference: Reference | None = None,
-                      log: Callable[[str], None] | None = None) -> ConvergenceStudy:
+                      log: Callable[[str], None] | None = None, progress: bool = False) -> ConvergenceStudy:
     """Refine ``engine``'s resolution settings on ``scn``; errors against the converged reference of its kinematics, orders, costs.
 
     Parameters
@@ -254,6 +255,8 @@ def convergence_study(scn: Scenario, engine: str, ladder=None, reference: Refere
     reference : Reference, optional
         The converged reference of ``scn`` for the engine's beam kinematics (from :func:`reference_solution`),
         to share between engines of the same kinematics.
+    progress : bool
+        A progress bar over the rungs (on a terminal: ``crossval converge``; off inside other studies).
     """
     start = time.perf_counter()
     runner = engines.get(engine)
@@ -265,14 +268,16 @@ def convergence_study(scn: Scenario, engine: str, ladder=None, reference: Refere
     defaults = runner.resolve_settings(scn)
     keys = list(dict.fromkeys(k for rung in rungs for k in rung)) or list(defaults)
     points = []
-    for overrides in rungs + [{}]:
-        if overrides == {} and any(p.is_default for p in points):
-            break  # the defaults were already a rung
-        point = _ladder_point(runner, scn, reference, overrides, keys, defaults)
-        points.append(point)
-        if log:
-            status = point.failure or f"max peak error {100 * point.max_error:.4f} %, {point.wall_time_s:.3f} s"
-            log(f"  converge {scn.name} {engine} {settings_text(point.settings)}: {status}")
+    with Progress(len(rungs) + 1, 0, progress, f"converge {engine}", "rung") as bar:
+        for overrides in rungs + [{}]:
+            if overrides == {} and any(p.is_default for p in points):
+                break  # the defaults were already a rung
+            point = _ladder_point(runner, scn, reference, overrides, keys, defaults)
+            points.append(point)
+            bar.update()
+            if log:
+                status = point.failure or f"max peak error {100 * point.max_error:.4f} %, {point.wall_time_s:.3f} s"
+                log(f"  converge {scn.name} {engine} {settings_text(point.settings)}: {status}")
     points.sort(key=lambda p: (not p.ok, p.wall_time_s))
     return ConvergenceStudy(
         scenario=scn.name, engine=engine, version=engine_version(engine), ladder_name=name, points=points,

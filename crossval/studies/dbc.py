@@ -45,6 +45,7 @@ import numpy as np
 from .. import engines
 from ..compare import DEFAULT_REQUIREMENT_REL, requirement_for
 from ..errors import CrossvalError
+from ..exec.progress import Progress
 from ..reference import modes
 from ..result import jsonable
 from ..scenario import Scenario
@@ -244,13 +245,19 @@ def critical_peak(scn: Scenario, engine: str, duration: float, settings: Mapping
 
 
 def damage_boundary(scn: Scenario, engine: str = REFERENCE_ENGINE, settings: Mapping[str, Any] | None = None,
-                    durations: Sequence[float] | None = None, count: int = DEFAULT_COUNT) -> DamageBoundary:
-    """The damage boundary of ``scn``'s critical component by ``engine`` (its cushion and drop are not used)."""
+                    durations: Sequence[float] | None = None, count: int = DEFAULT_COUNT,
+                    progress: bool = False) -> DamageBoundary:
+    """The damage boundary of ``scn``'s critical component by ``engine`` (its cushion and drop are not used);
+    ``progress``: a bar over the pulse durations (on a terminal: ``crossval dbc``)."""
     start = time.perf_counter()
     durations = default_durations(scn, count) if durations is None else np.asarray(durations, float)
     if np.any(~np.isfinite(durations)) or np.any(durations <= 0):
         raise CrossvalError("--durations: pulse durations must be positive numbers [s]")
-    points = [critical_peak(scn, engine, float(t), settings) for t in durations]
+    with Progress(len(durations), 0, progress, f"dbc {engine}", "pulse") as bar:
+        points = []
+        for t in durations:
+            points.append(critical_peak(scn, engine, float(t), settings))
+            bar.update()
     failures = [f"T = {1e3 * p.duration:.4g} ms: {p.failure}" for p in points if p.failure]
     probe = pulse_scenario(scn, first_mode_guess(scn, float(durations[0])), float(durations[0]))
     resolved = engines.get(engine).resolve_settings(probe, settings)
