@@ -618,14 +618,12 @@ def cmd_scales(args) -> int:
 
 def cmd_new(args) -> int:
     """``crossval new NAME [--like SCENARIO]``: a commented scenario file with every key, ready to edit."""
-    import re
-
     from .io import atomic_write_text
     from .scenario_keys import template
 
     path = Path(args.name if args.name.endswith(".toml") else f"{args.name}.toml")
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", path.stem):
-        raise CrossvalError(f"new: {args.name!r} is not a scenario name (letters, digits, _ . -); choose another")
+    if not scenario_mod.NAME_PATTERN.fullmatch(path.stem):  # the loader names the scenario after the file
+        raise CrossvalError(f"new: {args.name!r} is not a scenario name (letters, digits, _ and -); choose another")
     if path.exists():
         raise CrossvalError(f"new: {path} exists; choose another name or remove it first")
     like = scenario_mod.load(args.like)

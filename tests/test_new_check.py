@@ -37,7 +37,7 @@ def test_new_reproduces_the_scenario_it_starts_from(tmp_path, monkeypatch, like)
 def test_new_refuses_to_overwrite_or_a_bad_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "taken.toml").write_text("x = 1\n")
-    for name, said in (("taken", "exists"), ("a b", "not a scenario name")):
+    for name, said in (("taken", "exists"), ("a b", "not a scenario name"), ("my.product", "not a scenario name")):
         proc = cli("new", name)
         assert proc.returncode == 2 and said in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert (tmp_path / "taken.toml").read_text() == "x = 1\n"

@@ -710,7 +710,7 @@ class _Peaks:
     def __init__(self, count: int, n_channels: int, n_steps: np.ndarray, record: str, disp_column: int | None = None):
         self.record, self.n_steps = record, n_steps
         #: the main_disp column, if computed: the first sample k >= 1 with y1 <= 0 (the rebound, as
-        #: ``physical_drop.zero_crossings``; -1 while none)
+        #: ``metrics.zero_crossings``; -1 while none)
         self.disp_column = disp_column
         self.rebound = np.full(count, -1, np.int64)
         if record == "channels":
@@ -1064,7 +1064,7 @@ def fem_batch_peaks(scenarios, n_elements: int, dt, channels=None) -> dict:
     Returns ``channels`` (the names, default all five), ``value`` and ``time`` (members x channels): each channel's
     signed largest-|value| sample and its time, as ``TimeHistory.peak`` (NaN where a member failed), ``dt_used``
     (members,), ``rebound_time`` (members,: the first sample after contact with y1 <= 0, as
-    ``physical_drop.zero_crossings``; inf if none, NaN unless main_disp is among the channels) and ``error`` (list of
+    ``metrics.zero_crossings``; inf if none, NaN unless main_disp is among the channels) and ``error`` (list of
     str, "" for success).
     """
     scenarios = list(scenarios)
