@@ -436,10 +436,17 @@ def check(result: TimeHistory, folder: Path | None = None) -> Drift:
                  fix=_update_fix(folder, result.engine, result.scenario))
 
 
+def pairs(scenarios: Iterable[str] | None = None, engine_names: Iterable[str] | None = None
+          ) -> tuple[list[str], list[str]]:
+    """(scenario names, engine names) a baseline command covers: those given, else every shipped scenario and
+    every available engine."""
+    return (list(scenarios or scenario_mod.shipped_scenarios()),
+            list(engine_names or [n for n, (ok, _) in engines.available().items() if ok]))
+
+
 def runs(scenarios: Iterable[str] | None = None, engine_names: Iterable[str] | None = None):
-    """(scenario name, engine name, outcome) of every requested pair at default settings."""
-    names = list(scenarios or scenario_mod.shipped_scenarios())
-    wanted = list(engine_names or [n for n, (ok, _) in engines.available().items() if ok])
+    """(scenario name, engine name, outcome) of every requested pair (:func:`pairs`) at default settings."""
+    names, wanted = pairs(scenarios, engine_names)
     for name in names:
         scn = scenario_mod.load(name)
         for engine in wanted:

@@ -28,7 +28,7 @@ from . import __version__, engines, output, scenario as scenario_mod  # noqa: E4
 from .errors import CrossvalError, ScenarioErrors  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
-from .result import CHANNELS, COMPARED, settings_text  # noqa: E402
+from .result import CHANNELS, COMPARED, STANDARD_GRAVITY, settings_text  # noqa: E402
 from .runtime import log  # noqa: E402
 
 
@@ -305,10 +305,6 @@ def cmd_compare(args) -> int:
                        cfc=check_cfc(args.cfc), require=require)
 
 
-#: the standard acceleration of gravity [m/s^2] (ISO 80000-3), for accelerations shown in g
-STANDARD_GRAVITY = 9.80665
-
-
 def cmd_srs(args) -> int:
     """``crossval srs``: the maximax shock response spectrum of one engine's drop."""
     from .pipeline import SRS_CHANNELS, shock_channel
@@ -398,7 +394,8 @@ def cmd_dbc(args) -> int:
                   f"{'diff':>8s}")
             for p, exact, diff in zip(b.points, closed["peaks"], b.deviations()):
                 mark = f" > {100 * b.requirement:g} % required" if abs(diff) > b.requirement else ""
-                text = p.failure or (f"{p.peak:12.2f} {p.peak / 9.80665:8.2f} {p.velocity_change:9.4f} {exact:12.2f} "
+                text = p.failure or (f"{p.peak:12.2f} {p.peak / STANDARD_GRAVITY:8.2f} {p.velocity_change:9.4f} "
+                                     f"{exact:12.2f} "
                                      + (f"{100 * diff:+7.2f}%{mark}" if math.isfinite(diff) else "       –"))
                 print(f"  {1e3 * p.duration:9.4g} {text}")
             beyond = b.beyond_requirement()
@@ -461,9 +458,8 @@ def cmd_baseline(args) -> int:
     pairs: list[dict] = []
     from .exec.progress import Progress
 
-    count = len(names or scenario_mod.shipped_scenarios()) * len(wanted or [n for n, (ok, _) in
-                                                                            engines.available().items() if ok])
-    bar = Progress(count, 0, True, f"baseline {args.action}", "run")  # closed below, or with the process
+    names, wanted = baseline.pairs(names, wanted)
+    bar = Progress(len(names) * len(wanted), 0, True, f"baseline {args.action}", "run")  # closed below, or at exit
     for scenario_name, engine, outcome in baseline.runs(names, wanted):
         bar.update()
         if outcome.unsupported:
@@ -636,18 +632,17 @@ def cmd_new(args) -> int:
 def cmd_check(args) -> int:
     """``crossval check SCENARIO``: the file validated, and what a user should sanity-check, without a run."""
     from .reference.limits import check_representable, estimates
-    from .validity import envelope_quantities
+    from .validity import outside_validated
 
     scn = _load(args)
     check_representable(scn)
     numbers = estimates(scn)
-    quantities = envelope_quantities(scn)
     support = {}
     for name in engines.names():
         engine = engines.get(name)
         ok, why = engine.supports(scn)
-        outside = [f"{key} {quantities[key]:.4g} outside [{low:.4g}, {high:.4g}]"
-                   for key, (low, high) in engine.VALIDATED.items() if not low <= quantities[key] <= high]
+        outside = [f"{key} {value:.4g} outside [{low:.4g}, {high:.4g}]"
+                   for key, value, low, high in outside_validated(engine, scn)]
         support[name] = {"models_it": ok, "reason": why, "defaults_validated": not outside, "outside": outside}
     margin = 1 - numbers["quasi_static_stress_pa"] / scn.beam.allowable_stress
     if args.json:

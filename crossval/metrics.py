@@ -358,6 +358,13 @@ def zero_crossings(time_s: np.ndarray, y: np.ndarray) -> tuple[list, list]:
     return up, down
 
 
+def lift_off_time(time_s: np.ndarray, y: np.ndarray) -> float:
+    """When the main body first leaves the cushion (``y1`` back at 0: lift-off, or for a bilateral cushion the
+    cushion in tension), inf if never: the first upward :func:`zero_crossings`."""
+    ups, _ = zero_crossings(time_s, y)
+    return ups[0] if ups else math.inf
+
+
 # --------------------------------------------------------------------------------------------- tolerance
 
 def channel_range(y) -> float:

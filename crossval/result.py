@@ -20,6 +20,8 @@ CHANNELS: dict[str, tuple[str, str]] = {
 
 #: the paper's three compared quantities
 COMPARED = ("tip_rel_disp", "tip_rel_acc", "root_stress")
+#: standard gravity [m/s^2] (ISO 80000-3): accelerations shown in g are divided by it
+STANDARD_GRAVITY = 9.80665
 
 
 @dataclass(frozen=True)

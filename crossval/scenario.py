@@ -469,10 +469,11 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
             problems.append(f"{section}: expected a table, got {table!r}")
             continue
         types = {f.name: f.type for f in fields(cls) if f.name not in _DERIVED or section != "cushion"}
-        complete = True
+        complete = True  # every key known, present and valid: the section can be built
         for key in table:
             if key not in types and not (section == "cushion" and key in _DERIVED):
                 problems.append(f"unknown key '{section}.{key}'{_suggest(f'{section}.{key}')}")
+                complete = False
         required = _required(cls) - ({"k0", "e"} if section == "cushion" and table.get("curve") else set())
         for key in sorted(required):
             if key not in table:
@@ -491,11 +492,11 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
             if table_rows is None:
                 complete = False
             kwargs["curve_table"] = table_rows or ()
-            if table_rows and "k0" not in kwargs:  # the curve is the law; k0 its first slope, for the estimates
+            if table_rows:  # the curve is the law; k0 (its first slope) and e only feed the estimates
                 (x0, f0), (x1, f1) = table_rows[0], table_rows[1]
-                kwargs["k0"] = (f1 - f0) / (x1 - x0) if f1 > f0 else 1.0
-            kwargs.setdefault("e", 0.0)
-        if complete and not any(k not in types for k in table if not (section == "cushion" and k in _DERIVED)):
+                kwargs.setdefault("k0", (f1 - f0) / (x1 - x0) if f1 > f0 else 1.0)
+                kwargs.setdefault("e", 0.0)
+        if complete:
             sections[section] = cls(**kwargs)
     if len(sections) == len(_SECTIONS):  # what needs the whole sections (their own checks passed)
         cushion, beam = sections["cushion"], sections["beam"]
@@ -510,7 +511,9 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
                 if getattr(beam, key) <= 0:
                     problems.append(f"beam.{key}: a {beam.section} section needs beam.{key} > 0 (got "
                                     f"{getattr(beam, key)!r})")
-            if beam.section == "tube" and 0 < beam.inner_radius >= beam.outer_radius > 0:
+            # a radius <= 0 is named just above; the order of two positive radii here
+            if beam.section == "tube" and min(beam.inner_radius, beam.outer_radius) > 0 \
+                    and beam.inner_radius >= beam.outer_radius:
                 problems.append(f"beam.inner_radius: must be below beam.outer_radius ({beam.inner_radius:g} >= "
                                 f"{beam.outer_radius:g})")
         if beam.damping_ratio >= 1:

@@ -34,6 +34,14 @@ def envelope_quantities(scenario) -> dict[str, float]:
     }
 
 
+def outside_validated(engine, scenario) -> list[tuple[str, float, float, float]]:
+    """(quantity, value, low, high) of each :func:`envelope_quantities` of ``scenario`` outside the envelope on
+    which ``engine``'s defaults were shown to converge (``Engine.VALIDATED``)."""
+    quantities = envelope_quantities(scenario)
+    return [(key, quantities[key], low, high) for key, (low, high) in engine.VALIDATED.items()
+            if not low <= quantities[key] <= high]
+
+
 def result_warnings(engine, scenario, result, large_rotation_reference=None) -> list[ValidityWarning]:
     """The warnings of one engine's result on one scenario (``engine`` is the Engine instance)."""
     out = []
@@ -61,15 +69,12 @@ def result_warnings(engine, scenario, result, large_rotation_reference=None) -> 
                 f"peak root stress {stress / 1e6:.4g} MPa exceeds the elastic limit "
                 f"{scenario.beam.elastic_limit / 1e6:.4g} MPa; the beam model is linear elastic, so the history "
                 "after first yield is not physical", stress, scenario.beam.elastic_limit))
-    quantities = envelope_quantities(scenario)
-    for key, (low, high) in engine.VALIDATED.items():
-        value = quantities[key]
-        if not low <= value <= high:
-            out.append(ValidityWarning(
-                "outside-validated-range", name,
-                f"{key} = {value:.4g} is outside [{low:.4g}, {high:.4g}], where the engine's defaults were shown "
-                "to converge; run `crossval converge` on this scenario before trusting the defaults",
-                value, high if value > high else low))
+    for key, value, low, high in outside_validated(engine, scenario):
+        out.append(ValidityWarning(
+            "outside-validated-range", name,
+            f"{key} = {value:.4g} is outside [{low:.4g}, {high:.4g}], where the engine's defaults were shown "
+            "to converge; run `crossval converge` on this scenario before trusting the defaults",
+            value, high if value > high else low))
     out += engine.validity_warnings(scenario, dict(result.settings), result)
     return out
 

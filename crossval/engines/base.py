@@ -34,7 +34,7 @@ from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
-from ..metrics import Tolerance, zero_crossings
+from ..metrics import Tolerance, lift_off_time
 from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory, jsonable
 from ..scenario import Scenario
@@ -499,8 +499,7 @@ def one_by_one(engine: Engine, scenarios: Sequence[Scenario], settings: Mapping[
         used[i] = result.dt
         used_settings[i] = jsonable(dict(result.settings))
         if "main_disp" in names:
-            ups, _ = zero_crossings(result.time, result["main_disp"])
-            rebound[i] = ups[0] if ups else math.inf
+            rebound[i] = lift_off_time(result.time, result["main_disp"])
     return {"channels": names, "value": value, "time": when, "dt_used": used, "rebound_time": rebound,
             "error": errors, "settings": used_settings}
 

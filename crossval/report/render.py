@@ -7,12 +7,13 @@ import math
 from pathlib import Path
 
 from ..io import atomic_write_bytes
+from ..result import STANDARD_GRAVITY
 
 #: display scale and unit per channel
 #: (scale, unit) of each channel on the scenario pages: accelerations in g, as packaging practice reads them
 DISPLAY = {
-    "main_disp": (1e3, "mm"), "main_acc": (1 / 9.80665, "g"), "tip_rel_disp": (1e3, "mm"),
-    "tip_rel_acc": (1 / 9.80665, "g"), "root_stress": (1e-6, "MPa"),
+    "main_disp": (1e3, "mm"), "main_acc": (1 / STANDARD_GRAVITY, "g"), "tip_rel_disp": (1e3, "mm"),
+    "tip_rel_acc": (1 / STANDARD_GRAVITY, "g"), "root_stress": (1e-6, "MPa"),
 }
 #: the paper's units (its tables and figures give accelerations in m/s²): the paper page
 SI_DISPLAY = {**DISPLAY, "main_acc": (1.0, "m/s²"), "tip_rel_acc": (1.0, "m/s²")}

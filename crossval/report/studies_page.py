@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import engines
 from ..io import atomic_write_text
-from ..result import COMPARED, settings_text
+from ..result import COMPARED, STANDARD_GRAVITY, settings_text
 from ..studies.calibration import FLEX
 from ..studies.common import BISECTION_XTOL, ERROR_FLOOR, ISO_FLOOR, REFERENCE_ENGINE, THRESHOLDS
 from ..studies.convergence import ConvergenceStudy, pareto_front
@@ -427,17 +427,18 @@ def damage_boundary_figure(boundaries, path: Path) -> Path:
     closed = first.closed_form
     durations = np.array([p.duration for p in first.points])
     exact = np.array(closed["peaks"])
-    left.loglog(2 * exact * durations / math.pi, exact / 9.80665, "k--", lw=1, label="exact modes (closed form)")
+    left.loglog(2 * exact * durations / math.pi, exact / STANDARD_GRAVITY, "k--", lw=1,
+                label="exact modes (closed form)")
     for b in boundaries:
         found = b.found
         colour, style = engine_style(b.engine, engines.get(b.engine).CAPABILITIES, order)
-        left.loglog([p.velocity_change for p in found], [p.peak / 9.80665 for p in found], color=colour,
+        left.loglog([p.velocity_change for p in found], [p.peak / STANDARD_GRAVITY for p in found], color=colour,
                     ls=style, marker="o", ms=3, label=f"{b.engine}")
         peaks = {p.duration: p.peak for p in found}
         ratio = [(t / b.first_period, peaks[t] / e - 1) for t, e in zip(durations, exact) if t in peaks]
         if ratio:
             right.semilogx(*zip(*ratio), color=colour, ls=style, marker="o", ms=3, label=b.engine)
-    left.axhline(closed["critical_acceleration"] / 9.80665, color="0.5", ls=":", lw=1)
+    left.axhline(closed["critical_acceleration"] / STANDARD_GRAVITY, color="0.5", ls=":", lw=1)
     left.axvline(closed["critical_velocity_change_first_mode"], color="0.5", ls=":", lw=1)
     left.set_xlabel("velocity change [m/s]")
     left.set_ylabel("critical peak acceleration [g]")
@@ -464,7 +465,8 @@ def _damage_boundary_markdown(boundaries, checks, figure_name: str) -> str:
            f"{first.first_period * 1e3:.3g} ms the first beam period) the peak at which the largest root stress "
            f"reaches the allowable {first.allowable / 1e6:.0f} MPa, by the secant method to 1e-4 of the stress. "
            f"Closed forms from the exact modes: critical acceleration (quasi-static, every mode) "
-           f"{closed['critical_acceleration']:.1f} m/s² = {closed['critical_acceleration'] / 9.80665:.1f} g; the first "
+           f"{closed['critical_acceleration']:.1f} m/s² = {closed['critical_acceleration'] / STANDARD_GRAVITY:.1f} g; "
+           "the first "
            f"mode's critical velocity change (impulse) {closed['critical_velocity_change_first_mode']:.3f} m/s. Between "
            "them the half-sine boundary dips below the critical acceleration (the half-sine's largest shock "
            "amplification is 1.77), and below ~T1 / 10 the higher modes take the boundary under the first mode's "
@@ -477,7 +479,7 @@ def _damage_boundary_markdown(boundaries, checks, figure_name: str) -> str:
         worst = max((abs(p.peak / exact[p.duration] - 1) for p in b.found if p.duration in exact), default=math.nan)
         runs = sum(p.evaluations for p in b.points)
         rows.append([f"`{b.engine}`", b.version, f"`{settings_text(_short(b.settings))}`",
-                     f"{b.critical_acceleration:.1f} ({b.critical_acceleration / 9.80665:.1f} g)",
+                     f"{b.critical_acceleration:.1f} ({b.critical_acceleration / STANDARD_GRAVITY:.1f} g)",
                      f"{b.critical_velocity_change:.3f}", _pct(worst),
                      ", ".join(f"{p.duration / b.first_period:.3g} T1 ({100 * d:+.1f} %)"
                                for p, d in b.beyond_requirement()) or "none",

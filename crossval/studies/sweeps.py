@@ -24,7 +24,7 @@ from ..exec.pool import one_line, sigterm_as_interrupt
 from ..exec.progress import Progress
 from ..exec.store import JsonlStore
 from ..io import OutputFailure, atomic_write_text, check_writable
-from ..metrics import zero_crossings
+from ..metrics import lift_off_time
 from ..result import jsonable
 from ..runtime import log, one_blas_thread_for_children
 from ..scenario import Scenario
@@ -191,8 +191,7 @@ def _run_case(case: SweepCase) -> dict:
         record["wall_time_s"] = time.perf_counter() - start
         return record
     record["peaks"] = {name: [p.value, p.time] for name, p in result.peaks().items()}
-    ups, _ = zero_crossings(result.time, result["main_disp"])
-    record["rebound_s"] = ups[0] if ups else math.inf  # y1 back at 0: lift-off, or (bilateral) the cushion in tension
+    record["rebound_s"] = lift_off_time(result.time, result["main_disp"])
     record["wall_time_s"] = result.wall_time_s
     record["versions"] = dict(result.versions)
     record["settings_used"] = jsonable(result.settings)
