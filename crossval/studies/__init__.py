@@ -80,14 +80,22 @@ def user_envelopes(scenarios: Sequence[Scenario], runnable: Sequence[str], worke
     mine = sorted(scenarios, key=lambda s: s.name)[:USER_ENVELOPE_MAX]
     if not mine:
         return {}
-    entries = tuple((s.name, str(s.source), {}) for s in mine)
+    return _ladders_over(tuple((s.name, str(s.source), {}) for s in mine), runnable, workers, log, "your scenarios")
+
+
+def _ladders_over(entries, runnable: Sequence[str], workers: int, log, what: str) -> dict[str, EnvelopeStudy]:
+    """Every runnable engine's quick ladder over the envelope ``entries`` (``envelope.ENVELOPE``'s form), against
+    converged references computed once per kinematics and shared by the engines of those kinematics; an engine
+    whose study fails is logged and left out (one failing study must not take the page down)."""
     kinematics = sorted({engines.get(e).CAPABILITIES.kinematics for e in runnable})
-    references = dict(parallel_map(_reference_task, [(s.name, s, k) for s in mine for k in kinematics], workers))
+    tasks = [(label, scn, k) for label, scn in envelope_scenarios(entries) for k in kinematics]
+    references = dict(parallel_map(_reference_task, tasks, workers, progress=f"studies: references ({what})"))
     out = {}
     tasks = [(e, references, entries) for e in runnable]
-    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers)):
+    ladders = parallel_map(_safe_envelope, tasks, workers, progress=f"studies: ladders ({what})")
+    for engine, envelope in zip(runnable, ladders):
         if isinstance(envelope, str):
-            log(f"studies: {engine}'s ladder over your scenarios failed: {envelope}")
+            log(f"studies: {engine}'s ladders over {what} failed: {envelope}")
             continue
         out[engine] = envelope
     return out
@@ -160,18 +168,8 @@ def quick_studies(loaded: Sequence[Scenario], runnable: Sequence[str], runset=No
     out: dict[str, Any] = {"baseline": base.name}
 
     tic = time.perf_counter()
-    # the converged references of the set, once per kinematics, shared by every engine of those kinematics
-    kinematics = sorted({engines.get(e).CAPABILITIES.kinematics for e in runnable})
-    tasks = [(label, scn, k) for label, scn in envelope_scenarios(QUICK_ENVELOPE) for k in kinematics]
-    references = dict(parallel_map(_reference_task, tasks, workers, progress="studies: references"))
-    studies, envelopes = {}, {}
-    tasks = [(e, references, QUICK_ENVELOPE) for e in runnable]
-    for engine, envelope in zip(runnable, parallel_map(_safe_envelope, tasks, workers, progress="studies: ladders")):
-        if isinstance(envelope, str):  # one engine's failing study must not take the page down
-            log(f"studies: convergence of {engine} failed: {envelope}")
-            continue
-        envelopes[engine] = envelope
-        studies[engine] = envelope.per_scenario["baseline"]
+    envelopes = _ladders_over(QUICK_ENVELOPE, runnable, workers, log, "the quick envelope")
+    studies = {engine: envelope.per_scenario["baseline"] for engine, envelope in envelopes.items()}
     out["convergence"] = studies  # the baseline's ladders: orders, Pareto front
     out["envelope"] = envelopes  # the same ladders over the quick envelope: the recommendations
     timings["convergence"] = time.perf_counter() - tic
