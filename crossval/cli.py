@@ -25,7 +25,7 @@ default_to_one_blas_thread()  # before numpy loads; a user's own setting wins (m
 from pathlib import Path  # noqa: E402
 
 from . import __version__, engines, output, scenario as scenario_mod  # noqa: E402
-from .errors import CrossvalError, ScenarioErrors  # noqa: E402
+from .errors import CrossvalError, ScenarioErrors, one_line  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
 from .result import CHANNELS, COMPARED, STANDARD_GRAVITY, settings_text  # noqa: E402
@@ -366,7 +366,7 @@ def cmd_dbc(args) -> int:
     for name in names:
         ok, why = engines.get(name).availability()
         if not ok:  # an engine that cannot run: exit 1, as every command (a name that is no engine: 2)
-            print(f"error: engine {name} is not available: {_one_line(why)}", file=sys.stderr)
+            print(f"error: engine {name} is not available: {one_line(why)}", file=sys.stderr)
             return 1
     boundaries, failed = [], False
     for name in names:
@@ -880,10 +880,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(text) -> str:
-    return " ".join(str(text).split())
-
-
 def _quiet_exit_streams() -> None:
     """After a closed pipe (``... | head``): point stdout/stderr at /dev/null so the exit flush cannot fail."""
     for stream in (sys.stdout, sys.stderr):
@@ -913,7 +909,7 @@ def _error(text) -> None:
     if stream is None:
         return
     try:
-        print(f"error: {_one_line(text)}", file=stream, flush=True)
+        print(f"error: {one_line(text)}", file=stream, flush=True)
     except (OSError, ValueError):  # stderr closed or full too: nothing else can be said
         pass
 

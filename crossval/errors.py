@@ -1,6 +1,11 @@
 """Error types that the command line turns into one-line messages."""
 
 
+def one_line(text) -> str:
+    """``text`` on one line (an exception's message, a worker's failure): every run of whitespace one space."""
+    return " ".join(str(text).split())
+
+
 class CrossvalError(Exception):
     """A user-facing error: bad input or an unusable setting. The CLI prints it and exits 2."""
 

@@ -13,9 +13,8 @@ import os
 import threading
 from typing import Sequence
 
-from ..errors import CrossvalError
+from ..errors import CrossvalError, one_line
 from ..runtime import one_blas_thread_for_children
-from .pool import one_line
 
 #: seconds to reach a dask scheduler before ``--scheduler`` is reported unreachable
 DASK_CONNECT_TIMEOUT_S = 10

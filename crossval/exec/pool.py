@@ -20,6 +20,7 @@ import threading
 import time
 from typing import Any, Callable, Sequence
 
+from ..errors import one_line
 from ..runtime import log, one_blas_thread_for_children
 
 #: the failure of a task whose worker process died under it while it ran alone (after a first crash among others)
@@ -28,11 +29,6 @@ CRASH_FAILURE = "the worker process died while running this case (a crash, out o
 MAX_WORKERS_PER_CORE = 8
 #: what the fork server imports once for every worker it forks (the drops' engines and the batched scheme)
 PRELOAD = ("crossval.studies", "crossval.studies.batch", "crossval.engines.fem", "crossval.engines.fem_batch")
-
-
-def one_line(text) -> str:
-    """``text`` on one line (a worker's failure, an exception's message)."""
-    return " ".join(str(text).split())
 
 
 def _mp_context():

@@ -34,6 +34,8 @@ import numpy as np
 from scipy import optimize, stats
 
 from .. import engines, scenario as scenario_mod
+from ..engines.base import Engine
+from ..engines.fem_batch import STEP_QUANTUM
 from ..errors import CrossvalError, ScenarioError
 from ..exec import plan
 from ..exec.pool import local_map, prestart_workers
@@ -42,8 +44,6 @@ from ..exec.store import JsonlStore, decode
 from ..result import jsonable
 from ..scenario import Scenario
 from ..uncertain import UncertainSpec, parse_uncertain
-from ..engines.base import Engine
-from ..engines.fem_batch import STEP_QUANTUM
 from .common import REFERENCE_ENGINE
 
 #: sample counts of the running estimate (plus the final count)
@@ -583,7 +583,7 @@ def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, An
                     workers: int = 1, store=None, progress: bool = True, as_json: bool = False, json_file=None,
                     batch: bool = True, settings: Mapping[str, Any] | None = None) -> int:
     """``crossval reliability SCENARIO --samples N``: the scenario's ``[uncertain]`` table, or ``uncertain`` (a
-    table, or a TOML file holding one); prints the estimate and the inputs' importance, or with ``json`` its JSON
+    table, or a TOML file holding one); prints the estimate and the inputs' importance, or with ``as_json`` its JSON
     document (:mod:`crossval.output`) instead, and with ``json_file`` writes that document to a file."""
     from .. import output
     from ..io import check_writable

@@ -16,11 +16,11 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .. import engines, output, scenario as scenario_mod
-from ..errors import CrossvalError
+from ..errors import CrossvalError, one_line
 from ..exec import Executor, check as check_executor
 from ..exec.cluster import dask_worker_config
 from ..exec.plan import task_size
-from ..exec.pool import one_line, sigterm_as_interrupt
+from ..exec.pool import sigterm_as_interrupt
 from ..exec.progress import Progress
 from ..exec.store import JsonlStore
 from ..io import OutputFailure, atomic_write_text, check_writable
