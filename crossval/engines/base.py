@@ -35,7 +35,6 @@ import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ..metrics import Tolerance, lift_off_time
-from ..reference.limits import check_representable
 from ..result import CHANNELS, TimeHistory, jsonable
 from ..scenario import Scenario
 from ..shock import half_sine
@@ -332,6 +331,8 @@ class Engine:
     def resolve_settings(self, scenario: Scenario, overrides: Mapping[str, Any] | None = None) -> dict:
         """Defaults, then the scenario's ``[engines.NAME]`` table, then ``overrides``; validated (the scenario
         first: what no engine can represent is refused before any setting is looked at)."""
+        from ..reference.limits import check_representable  # the modal solvers (scipy) load on first use
+
         check_representable(scenario)
         settings = dict(self.DEFAULTS)
         for source in (scenario.engine_settings(self.name), overrides or {}):
