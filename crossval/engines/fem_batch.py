@@ -65,7 +65,7 @@ SCREEN_MARGIN = 2.0
 
 def _prescribed(scn: Scenario) -> bool:
     """A prescribed base pulse instead of a drop: the batched recursion does not model it (run by the engine)."""
-    return bool(getattr(getattr(scn, "excitation", None), "prescribed", False))
+    return scn.excitation.prescribed
 
 
 def _error_text(exc: BaseException) -> str:
