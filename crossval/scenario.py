@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import bisect
 import functools
 import hashlib
 import json
@@ -94,10 +95,45 @@ class Cushion:
         table = np.asarray(self.curve_table, dtype=float)
         return PchipInterpolator(table[:, 0], table[:, 1], extrapolate=False)
 
+    @functools.cached_property
+    def _pieces(self) -> tuple[list, list]:
+        """The interpolant's breakpoints and per-interval coefficients (highest power first) as Python floats."""
+        return self._interpolant.x.tolist(), self._interpolant.c.T.tolist()
+
+    def _curve_at(self, x: float, derivative: int = 0) -> float:
+        """The curve's interpolant (or its first derivative) at one compression ``0 <= x <= end``: scipy's
+        ``PPoly`` evaluation (its interval search and its power sum, term by term in the same order) in plain
+        floats, ~1 µs instead of ~30-150 µs of a numpy call per scalar, which a simulator's per-step force law
+        pays (tests/test_scenario.py checks it against the PPoly bit for bit)."""
+        breaks, coefficients = self._pieces
+        i = min(max(bisect.bisect_right(breaks, x) - 1, 0), len(breaks) - 2)
+        c, z, res, n, offset = coefficients[i], 1.0, 0.0, len(coefficients[i]), x - breaks[i]
+        assert derivative in (0, 1), derivative
+        for power in range(n):
+            if power < derivative:
+                continue
+            prefactor = float(power) if derivative else 1.0
+            res = res + c[n - power - 1] * z * prefactor
+            if power < n - 1 and power >= derivative:
+                z *= offset
+        return res
+
     def elastic(self, y1):
         """Elastic part of the force [N] for compression ``y1`` (scalar or array), without the contact law."""
         if not self.curve_table:
             return self.k0 * y1 + self.e * y1**3
+        if isinstance(y1, (float, int)) and not isinstance(y1, bool):  # one state: the per-step path
+            size = abs(float(y1))
+            end, last_force = self.curve_table[-1]
+            if size > end:
+                if self.extrapolate != "linear":
+                    raise CushionRangeError(f"cushion: compression {size:.4g} m is beyond the end of the curve "
+                                            f"{self.curve} ({end:.4g} m); extend the table or set "
+                                            "cushion.extrapolate = \"linear\"")
+                force = last_force + self._curve_at(end, 1) * (size - end)
+            else:
+                force = self._curve_at(size)
+            return force if y1 > 0 else -force if y1 < 0 else 0.0 * force
         y = np.asarray(y1, dtype=float)
         size = np.abs(y)
         end, last_force = self.curve_table[-1]
@@ -126,6 +162,10 @@ class Cushion:
 
     def force(self, y1, velocity=0.0):
         """Cushion force on the main body [N], upward positive for positive (downward) ``y1``."""
+        if isinstance(y1, float) and isinstance(velocity, (float, int)):  # one state: the per-step path, no numpy
+            if self.contact == "unilateral":
+                return float(max(self.elastic(y1) + self.damping * velocity, 0.0)) if y1 > 0 else 0.0
+            return self.elastic(y1) + self.damping * velocity
         if self.contact == "unilateral":  # out of contact the law is not evaluated (a curve has no y < 0 part)
             f = self.elastic(np.maximum(y1, 0.0) if np.ndim(y1) else max(y1, 0.0)) + self.damping * velocity
         else:

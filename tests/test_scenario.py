@@ -1,5 +1,6 @@
 """Scenario loading, overrides and every bad-input case (one line naming the key, exit 2)."""
 
+import numpy as np
 import pytest
 
 from crossval import scenario
@@ -137,3 +138,26 @@ def test_every_package_is_installed():
     listed = set(tomllib.loads((root.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(root.parent).parts) for p in root.rglob("__init__.py")}
     assert found <= listed, found - listed
+
+
+@pytest.mark.parametrize("contact, extrapolate", [("unilateral", "none"), ("bilateral", "linear")])
+def test_the_per_step_cushion_law_is_the_array_law_bit_for_bit(contact, extrapolate):
+    """A simulator's force law calls Cushion.force with one state (plain floats, no numpy); the report's and the
+    solvers' arrays go through scipy's PPoly: the two paths must give the same bits (the curve's knots, its ends,
+    random points, both signs, beyond the end where it continues)."""
+    scn = scenario.load("tabulated_cushion").with_overrides(
+        {"cushion.contact": contact, "cushion.extrapolate": extrapolate, "cushion.damping": 3.0})
+    cushion = scn.cushion
+    end = cushion.curve_table[-1][0]
+    knots = [x for x, _ in cushion.curve_table]
+    points = np.r_[knots, -np.array(knots), np.random.default_rng(7).uniform(-end, end, 2000), 0.0, -0.0]
+    if extrapolate == "linear":
+        points = np.r_[points, 1.5 * end, -2.0 * end]
+    velocities = (-1.3, 0.0, 0.7)
+    for v in velocities:
+        scalar = [cushion.force(float(y), v) for y in points]
+        array = cushion.force(points, np.full(points.size, v))
+        assert all(type(f) is float for f in scalar)
+        np.testing.assert_array_equal(np.array(scalar), array)
+    scalar_stiffness = [cushion._curve_at(float(x), 1) for x in np.linspace(0.0, end, 501)]
+    np.testing.assert_array_equal(scalar_stiffness, cushion._interpolant(np.linspace(0.0, end, 501), 1))
