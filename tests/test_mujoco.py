@@ -4,7 +4,7 @@ Tolerances and where they come from:
 - frequencies: the f1-matched rule pins f1 by construction (target 0.05 %); half-root is second order in N
   (Hencky bar-chain = central differences), naive first order (the root spring is half what it should be);
 - peaks against ``fem``: the engine's declared tolerances (0.3 % tip_rel_disp and root_stress, 0.5 % tip_rel_acc);
-  the measured worst cases at the defaults are 0.10 %, 0.10 % and 0.01 % (study in the engine's report);
+  the measured worst cases at the defaults are 0.10 %, 0.25 % and 0.11 % over the shipped scenarios;
 - the exported XML matches the engine's model to the 6 significant digits of MuJoCo's writer;
 - everything else is exact (text equality, exceptions) or a sign/shape check with a loose physical margin.
 """

@@ -58,7 +58,7 @@ def test_scale_following_rules_keep_every_shipped_drop_at_its_measured_numbers(n
     """Inside the shipped drops' spans each rule returns the measured number exactly, so no stored baseline and no
     measured tolerance moves: the Exudyn step, Newton tolerance scale, the MuJoCo sampling, the ifdm time unit."""
     from crossval.engines.exudyn.common import MEASURED_STEP, auto_step
-    from crossval.engines.mujoco.common import MEASURED_SAMPLE_PERIOD, sample_period
+    from crossval.engines.base import MEASURED_SAMPLE_PERIOD, sample_period
 
     scn = scenario.load(name)
     low, high = scaling.FIRST_PERIOD_SPAN
@@ -76,7 +76,7 @@ def test_rules_follow_the_scale_outside_the_shipped_span():
     """On a similar case the automatic steps scale with tau (within the span's edge factor)."""
     from crossval.engines.exudyn.common import auto_step
     from crossval.engines.ifdm import ifdm_time_step
-    from crossval.engines.mujoco.common import sample_period
+    from crossval.engines.base import sample_period
 
     for label in ("length x0.01", "length x100"):
         c = scales.case(label)

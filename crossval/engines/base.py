@@ -97,6 +97,60 @@ def pulse_push(scenario: Scenario):
     return push
 
 
+def slide_force(scenario: Scenario):
+    """The generalized force on a simulator's main-body slide (its coordinate y1, downward), ``law(y1, y1_t, t)``
+    (scalars or arrays): ``-F`` of :meth:`Cushion.force` scaled by :func:`main_body_factor`, a measured curve
+    continued linearly beyond its end (the run is failed afterwards by :func:`check_curve_range`: an exception
+    cannot cross a simulator's C stack), or the prescribed pulse ``-F(t)`` of :func:`pulse_push`."""
+    if scenario.excitation.prescribed:
+        push = pulse_push(scenario)
+
+        def law(y1, velocity, t):
+            return -np.vectorize(push, otypes=[float])(t) if np.ndim(t) else -push(float(t))
+
+        return law
+    cushion, factor = scenario.cushion, main_body_factor(scenario)
+    continued = dataclasses.replace(cushion, extrapolate="linear") if not cushion.is_cubic else cushion
+
+    def law(y1, velocity, t=0.0):
+        return -factor * continued.force(y1, velocity)
+
+    return law
+
+
+def check_curve_range(scenario: Scenario, main_disp) -> None:
+    """A measured curve compressed beyond its end fails the run (:func:`slide_force` continued it linearly)."""
+    cushion = scenario.cushion
+    if cushion.is_cubic or cushion.extrapolate == "linear" or scenario.excitation.prescribed:
+        return
+    y = np.asarray(main_disp)
+    deepest = float(y.max() if cushion.contact == "unilateral" else np.max(np.abs(y)))
+    cushion.force(deepest)  # raises CushionRangeError naming the compression
+
+
+#: the output sampling every simulator's defaults were measured at on the shipped drops (500 samples per first
+#: beam period of the paper's beam, 5000 in its 0.05 s window)
+MEASURED_SAMPLE_PERIOD = 1e-5
+
+
+def sample_period(scenario: Scenario, settings: Mapping[str, Any]) -> float:
+    """The requested output sampling [s] of a simulator: the ``sample_period`` setting, or for ``"auto"``
+    :data:`MEASURED_SAMPLE_PERIOD` held in samples per beam and main-body period outside the shipped drops' periods
+    (``crossval.engines.scaling.held_step``): 1e-5 s leaves a 1 mm replica's 0.5 ms window 50 samples."""
+    from .scaling import held_step
+
+    value = settings["sample_period"]
+    return held_step(MEASURED_SAMPLE_PERIOD, scenario) if value == "auto" else float(value)
+
+
+def whole_samples(scenario: Scenario, target_step: float, period: float) -> tuple[float, int, int]:
+    """(step [s], steps per sample, number of samples) of a fixed-step simulator sampled every ``period``: the
+    step at most ``target_step``, shortened so whole samples of whole steps end on the window."""
+    every = max(1, int(round(period / target_step)))
+    intervals = max(1, math.ceil(scenario.drop.duration / (every * target_step) - 1e-9))
+    return scenario.drop.duration / (intervals * every), every, intervals + 1
+
+
 @dataclass(frozen=True)
 class RunPlan:
     """What a run will cost, estimated from the settings before it starts (checked against :data:`LIMITS`)."""
@@ -183,7 +237,7 @@ class Setting:
     def coerce(self, where: str, value: Any) -> Any:
         """``value`` checked and converted to the setting's type, or a SettingsError naming ``where``."""
         default = self.default
-        if default == "auto":  # a positive number, or "auto" = chosen from the scenario's physics
+        if default == "auto" and not self.choices:  # a positive number, or "auto" = chosen from the physics
             if value == "auto":
                 return value
             return Setting(1.0, self.meaning).coerce(where, value)
@@ -230,6 +284,12 @@ class Capabilities:
     features: tuple = tuple(FEATURES)
     #: feature it does not model -> the one-line reason shown as "not supported" (default: names the feature)
     refusals: Mapping[str, str] = field(default_factory=dict, hash=False)
+    #: the engine that solves this engine's own discrete model exactly (e.g. ``chain-exact`` for a hinge chain), so
+    #: its error against its reference splits into the model's discretisation (that engine against the reference)
+    #: and its integration (this engine against that one); "" if none
+    exact_model: str = ""
+    #: the settings that make the discrete model (same names in both engines): the split holds where they agree
+    model_settings: tuple = ()
 
     def __post_init__(self):
         if self.kinematics not in KINEMATICS:

@@ -117,3 +117,71 @@ def hermite(xi, l: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                    l * (-2 * xi + 3 * xi**2)], axis=-1) / l
     d2 = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (-2 + 6 * xi)], axis=-1) / l**2
     return h, d1, d2
+
+
+def machine_independent_eigh(stiffness, mass) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and M-orthonormal eigenvectors (columns) of ``K phi = lam M phi`` for small symmetric
+    matrices, in plain Python floats: Cholesky ``M = L L^T``, ``A = L^-1 K L^-T``, cyclic Jacobi rotations until
+    the off-diagonal part is below round-off, ``phi = L^-T v``.
+
+    Why not ``scipy.linalg.eigh``: LAPACK's result moves with the BLAS kernel in its last digits (the f1f2 chain's
+    tendon stiffness by 8e-12 relative between OpenBLAS's Prescott and the default kernel), and a simulator with
+    error-controlled steps turns such a difference into another sequence of steps (``drake``: 1.6e-6 of the tip
+    acceleration's range).  CPython's float arithmetic is IEEE double with no fused or reordered operations, so this
+    gives the same bits on every machine.  O(N^3) per sweep; ~0.1 s at N = 40, called once per chain (cached)."""
+    k = [[float(v) for v in row] for row in np.asarray(stiffness, dtype=float)]
+    m = [[float(v) for v in row] for row in np.asarray(mass, dtype=float)]
+    n = len(m)
+    low = [[0.0] * n for _ in range(n)]  # Cholesky factor of M
+    for i in range(n):
+        for j in range(i + 1):
+            total = m[i][j] - sum(low[i][p] * low[j][p] for p in range(j))
+            if i == j:
+                if total <= 0.0:
+                    raise np.linalg.LinAlgError("the mass matrix is not positive definite")
+                low[i][i] = math.sqrt(total)
+            else:
+                low[i][j] = total / low[j][j]
+
+    def forward(column):  # L^-1 column
+        out = [0.0] * n
+        for i in range(n):
+            out[i] = (column[i] - sum(low[i][p] * out[p] for p in range(i))) / low[i][i]
+        return out
+
+    half = [forward([k[r][c] for r in range(n)]) for c in range(n)]  # columns of L^-1 K
+    a = [forward([half[c][r] for c in range(n)]) for r in range(n)]  # rows of L^-1 (L^-1 K)^T = L^-1 K L^-T
+    a = [[0.5 * (a[i][j] + a[j][i]) for j in range(n)] for i in range(n)]
+    v = [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+    for _ in range(60):  # quadratic convergence: ~6-10 sweeps; the bound only guards against a cycle
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                # a rotation that would not change the diagonal in double precision is skipped (Rutishauser)
+                if abs(a[p][q]) <= 1e-18 * math.sqrt(abs(a[p][p] * a[q][q])) or a[p][q] == 0.0:
+                    continue
+                rotated = True
+                theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q])
+                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for r in range(n):  # columns p, q
+                    arp, arq = a[r][p], a[r][q]
+                    a[r][p], a[r][q] = c * arp - s * arq, s * arp + c * arq
+                for r in range(n):  # rows p, q
+                    apr, aqr = a[p][r], a[q][r]
+                    a[p][r], a[q][r] = c * apr - s * aqr, s * apr + c * aqr
+                for r in range(n):
+                    vrp, vrq = v[r][p], v[r][q]
+                    v[r][p], v[r][q] = c * vrp - s * vrq, s * vrp + c * vrq
+        if not rotated:
+            break
+    order = sorted(range(n), key=lambda i: a[i][i])
+    values = np.array([a[i][i] for i in order])
+    vectors = np.empty((n, n))
+    for col, i in enumerate(order):  # phi = L^-T v: back substitution with L^T
+        x = [0.0] * n
+        for r in range(n - 1, -1, -1):
+            x[r] = (v[r][i] - sum(low[p][r] * x[p] for p in range(r + 1, n))) / low[r][r]
+        vectors[:, col] = x
+    return values, vectors

@@ -20,7 +20,7 @@ from contextlib import contextmanager
 
 from ...errors import EngineFailure, SettingsError
 from ...scenario import Scenario
-from ..base import Engine, Setting, pulse_push
+from ..base import Engine, Setting, check_curve_range, pulse_push
 
 try:
     import exudyn
@@ -215,17 +215,6 @@ def cushion_law(mbs, item, scenario: Scenario, kind: str, factor: float):
         return factor * continued.force(u, v)
 
     return force, "python"
-
-
-def check_curve_range(scenario: Scenario, main_disp) -> None:
-    """A measured curve compressed beyond its end fails the run (the law continued linearly meanwhile)."""
-    import numpy as np
-
-    cushion = scenario.cushion
-    if not cushion.is_cubic and cushion.extrapolate != "linear" and not scenario.excitation.prescribed:
-        y = np.asarray(main_disp)
-        deepest = float(y.max() if cushion.contact == "unilateral" else np.max(np.abs(y)))
-        cushion.force(deepest)  # raises CushionRangeError naming the compression
 
 
 def simulation_settings(settings: dict, duration: float, n_steps: int, relative_tolerance: float | None = None):

@@ -55,7 +55,6 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -64,34 +63,25 @@ from scipy import linalg
 from ...errors import SettingsError
 from ...io import atomic_write_text
 from ...metrics import Tolerance
+from ...reference.chain import (STIFFNESS_RULES, Calibration, chain_channels, half_root_stiffness,  # noqa: F401
+                               rule_calibration)
 from ...reference.common import rayleigh_beta
-from ...reference.modes import analytic_frequencies, duffing_amplitude
+from ...reference.modes import duffing_amplitude
 from ...result import TimeHistory
 from ...scenario import Scenario
-from ..base import Capabilities, Setting
-from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
+from ..base import Capabilities, Setting, check_curve_range, sample_period, whole_samples
+from ..hinge_chain import EXACT_MODEL, MODEL_SETTINGS, FULL_LINKS, QUICK_LINKS
+from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion,
                      cushion_callback, cushion_installed, main_body_factor, mujoco, pulse_force, python_callback,
                      time_steps, verify_cushion)
 
 #: ``dt = "auto"``: this fraction of the chain's explicit limit; halving or quartering the step moved the
 #: peaks by < 0.08 % (N = 10, all scenarios), the chain's spatial error dominates
 AUTO_STEP_FRACTION = 0.75
-STIFFNESS_RULES = ("naive", "half-root", "f1-matched", "f1f2-matched")
 BOX = 0.05  #: half-size of the main body's box [m], drawing only
 
 
 # ---------------------------------------------------------------------------------------------- the chain
-@dataclass(frozen=True)
-class Calibration:
-    """Spring constants of the chain: hinge springs plus optional rank-one modal corrections (fixed tendons)."""
-
-    rule: str
-    hinge_stiffness: tuple  #: [N m/rad], clamp hinge first
-    scale: float = 1.0  #: factor on the half-root springs
-    tendon_coef: tuple = ()  #: per correction: coefficients on the hinges (dimensionless, max |coef| = 1)
-    tendon_stiffness: tuple = ()  #: per correction [N m/rad]
-
-
 def _add_section_geom(body, beam, h: float) -> None:
     """The link's drawing (no mass: inertias are explicit): a box for a rectangular section, else a capsule."""
     if beam.section == "rectangle":  # bending in the drop direction (z): the section's height is along z
@@ -100,13 +90,6 @@ def _add_section_geom(body, beam, h: float) -> None:
     else:
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, h, 0, 0], size=[beam.fibre_distance, 0, 0],
                       rgba=[0.7, 0.7, 0.75, 1])
-
-
-def half_root_stiffness(beam, links: int) -> np.ndarray:
-    """Hinge springs ``EI / tributary length``: ``2 EI / h`` at the clamp, ``EI / h`` elsewhere."""
-    k = np.full(links, beam.bending_stiffness / (beam.length / links))
-    k[0] *= 2.0
-    return k
 
 
 def link_inertia(beam, links: int, rotary_inertia: bool) -> tuple[float, np.ndarray]:
@@ -120,25 +103,13 @@ def link_inertia(beam, links: int, rotary_inertia: bool) -> tuple[float, np.ndar
 
 @functools.lru_cache(maxsize=64)
 def calibrate(beam, links: int, rule: str, rotary_inertia: bool) -> Calibration:
-    """Hinge springs (and tendon corrections) of a stiffness rule, from the chain's own M (``mj_fullM``)."""
-    base = half_root_stiffness(beam, links)
-    if rule == "naive":
-        return Calibration(rule, tuple(base / np.r_[2.0, np.ones(links - 1)]))
-    half_root = Calibration("half-root", tuple(base))
-    if rule == "half-root":
-        return half_root
+    """Hinge springs (and tendon corrections) of a stiffness rule (``crossval.reference.chain.rule_calibration``),
+    from the chain's own M (``mj_fullM``); its twin from the analytic M is ``crossval.reference.chain.calibrate``."""
+    if rule in ("naive", "half-root"):  # no matrix needed
+        return rule_calibration(beam, links, rule, None, None)
+    half_root = Calibration("half-root", tuple(half_root_stiffness(beam, links)))
     mass, stiffness = chain_matrices(_compile(chain_spec(beam, links, rotary_inertia, half_root)))
-    target = 2 * math.pi * analytic_frequencies(beam, 2)
-    lam, modes = linalg.eigh(stiffness, mass)
-    scale = float(target[0] ** 2 / lam[0])
-    if rule == "f1-matched":
-        return Calibration(rule, tuple(base * scale), scale)
-    # rank-one correction of mode 2 (M-orthonormal phi): K' phi_2 = (lam_2 + d) M phi_2, other modes unchanged
-    direction = mass @ modes[:, 1]
-    direction /= np.max(np.abs(direction))  # keep the sign of the largest entry positive: a stable model
-    direction *= np.sign(direction[np.argmax(np.abs(direction))])
-    correction = (target[1] ** 2 - scale * lam[1]) / float(direction @ modes[:, 1]) ** 2
-    return Calibration(rule, tuple(base * scale), scale, (tuple(direction),), (float(correction),))
+    return rule_calibration(beam, links, rule, mass, stiffness)
 
 
 def chain_spec(beam, links: int, rotary_inertia: bool, calibration: Calibration,
@@ -204,12 +175,7 @@ def auto_step(scenario: Scenario, settings: dict) -> float:
 def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
     """(step [s], steps per sample, number of samples): the requested step (``Engine.time_step``: the ``dt``
     setting or :func:`auto_step`) shortened so whole samples end on the window."""
-    target = MujocoEngine().time_step(scenario, settings)
-    from .common import sample_period  # "auto": held in samples per period (common.sample_period)
-
-    every = max(1, int(round(sample_period(scenario, settings) / target)))
-    intervals = max(1, math.ceil(scenario.drop.duration / (every * target) - 1e-9))
-    return scenario.drop.duration / (intervals * every), every, intervals + 1
+    return whole_samples(scenario, MujocoEngine().time_step(scenario, settings), sample_period(scenario, settings))
 
 
 def stability_limit(scenario: Scenario, settings: dict) -> tuple[float, float, str]:
@@ -378,26 +344,14 @@ def _simulate(scenario: Scenario, settings: dict, model, engine: str = "mujoco",
 
 
 def _channels(scenario: Scenario, raw: dict) -> dict[str, np.ndarray]:
-    beam = scenario.beam
-    h = beam.length / raw["angle"].shape[1]
-    angle = np.cumsum(raw["angle"], axis=1)  # absolute link angles, positive turning down
-    rate = np.cumsum(raw["rate"], axis=1)
-    accel = np.cumsum(raw["accel"], axis=1)
-    # w(L) = sum h sin(theta): differentiate twice through the kinematics
-    tip_rel_acc = h * np.sum(np.cos(angle) * accel - np.sin(angle) * rate**2, axis=1)
-    return {
-        "main_disp": raw["y1"],
-        "main_acc": raw["y1_acc"],
-        "tip_rel_disp": -raw["tip"],
-        "tip_rel_acc": tip_rel_acc,
-        # spring torque on the clamp hinge = -M_root (M_root > 0 bends down, y2_xx(0) > 0):
-        # sigma = -E r y2_xx(0) = -M_root r / I
-        "root_stress": raw["clamp_torque"] * beam.fibre_distance / beam.second_moment,
-    }
+    """The five channels of the samples (``crossval.reference.chain.chain_channels``, which chain-exact shares)."""
+    return chain_channels(scenario.beam, raw)
 
 
-#: the accuracy targets of a hinge chain against the reference of its kinematics; measured worst at the defaults
-#: over the shipped scenarios: 0.10 % (tip_rel_disp), 0.10 % (tip_rel_acc), 0.01 % (root_stress), tests/test_mujoco.py
+#: the accuracy targets of a hinge chain against the reference of its kinematics; measured worst at the defaults over
+#: the 15 shipped scenarios (reports/results.json of 366c28c): 0.096 % tip_rel_disp (tip_mass_10g), 0.248 %
+#: tip_rel_acc (damped_drop), 0.109 % root_stress (shock_half_sine); of which the chain's discretisation (chain-exact
+#: against fem-nl) 0.096 / 0.159 / 0.108 % and MuJoCo's Euler at its auto step up to 0.008 / 0.094 / 0.007 %
 _TARGET = "accuracy target of a 10-link chain; measured worst at defaults {} % over the shipped scenarios"
 
 
@@ -423,14 +377,15 @@ class MujocoEngine(MujocoBase):
     }
     LADDERS = {
         # dt "auto" follows the chain's explicit stability limit (~1/N^2): links set the cost
-        "quick": [{"links": n} for n in (4, 6, 14)],
-        "full": [{"links": n} for n in (4, 5, 6, 8, 12, 14, 20)]
+        "quick": QUICK_LINKS,
+        "full": FULL_LINKS
         + [{"links": 10, "dt": h} for h in (2e-6, 1e-6, 5e-7)],
     }
     TOLERANCES = {"tip_rel_disp": Tolerance(0.003, 0.0, _TARGET.format(0.10)),
-                  "tip_rel_acc": Tolerance(0.005, 0.0, _TARGET.format(0.10)),
-                  "root_stress": Tolerance(0.003, 0.0, _TARGET.format(0.01))}
-    CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="mujoco")
+                  "tip_rel_acc": Tolerance(0.005, 0.0, _TARGET.format(0.25)),
+                  "root_stress": Tolerance(0.003, 0.0, _TARGET.format(0.11))}
+    CAPABILITIES = Capabilities("large-rotation", modes=True, simulator="mujoco", exact_model=EXACT_MODEL,
+                                model_settings=MODEL_SETTINGS)
     BENCH_TARGET_S = 0.5
     COST_HINT_S = 0.5  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
@@ -439,7 +394,6 @@ class MujocoEngine(MujocoBase):
         if mujoco is None:
             return
         from ..base import MIN_SAMPLES
-        from .common import sample_period
 
         # MuJoCo refuses moving bodies lighter than its absolute floor mjMINVAL (1e-15, in the model's SI units): a
         # link's inertia goes like rho A h^3 and its polar one like rho A h r^2, so a small enough beam cannot be a

@@ -33,7 +33,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import ctypes
-import dataclasses
 import hashlib
 import math
 import os
@@ -49,7 +48,7 @@ import numpy as np
 
 from ...errors import EngineFailure, SettingsError, UnsupportedScenario
 from ...scenario import Scenario
-from ..base import Engine, main_body_factor, pulse_push
+from ..base import Engine, main_body_factor, pulse_push, slide_force
 
 try:
     import mujoco
@@ -145,21 +144,6 @@ NATIVE_SPRING_REFUSALS = {"cushion-curve": NATIVE_SPRING_REFUSAL, "cushion-dampi
 CUSHION_KINDS = ("actuator", "native")
 #: lower end of the unilateral cushion tendon's dead band [m]: unreachable, so the band is (-inf, 0]
 DEAD_BAND_LOWER = -1e6
-#: the output sampling every MuJoCo engine's defaults were measured at on the shipped drops (500 samples per first
-#: beam period of the paper's beam, 5000 in its 0.05 s window)
-MEASURED_SAMPLE_PERIOD = 1e-5
-
-
-def sample_period(scenario: Scenario, settings: dict) -> float:
-    """The requested output sampling [s]: the ``sample_period`` setting, or for ``"auto"``
-    :data:`MEASURED_SAMPLE_PERIOD` held in samples per beam and main-body period outside the shipped drops' periods
-    (``crossval.engines.scaling.held_step``): 1e-5 s leaves a 1 mm replica's 0.5 ms window 50 samples."""
-    from ..scaling import held_step
-
-    value = settings["sample_period"]
-    return held_step(MEASURED_SAMPLE_PERIOD, scenario) if value == "auto" else float(value)
-
-
 def add_cushion(spec, scenario: Scenario, kind: str = "actuator", slide: str = "drop") -> None:
     """Add the cushion ``F(y1) = k0 y1 + e y1^3`` on the slide ``slide`` (qpos = y1) to ``spec``.
 
@@ -379,25 +363,10 @@ def _build_c_callback():
 
 
 def cushion_law(scenario: Scenario):
-    """The actuator's bias as a function of the slide's state, ``law(y1, y1_t, t) -> -F`` (scalars or arrays):
-    :meth:`Cushion.force` scaled for one-way coupling, a measured curve continued linearly beyond its end as the C
-    callback continues it (the engine fails such a run afterwards, :func:`check_curve_range`: an exception cannot
-    cross MuJoCo's C stack), or the prescribed pulse ``-F(t)`` (:func:`pulse_force`).  The Python callback and the
-    compiled callback's guard (:func:`verify_cushion`) both evaluate this."""
-    if scenario.excitation.prescribed:
-        pulse = pulse_force(scenario)
-
-        def law(y1, velocity, t):
-            return np.vectorize(pulse, otypes=[float])(t) if np.ndim(t) else pulse(float(t))
-
-        return law
-    cushion, factor = scenario.cushion, main_body_factor(scenario)
-    continued = dataclasses.replace(cushion, extrapolate="linear") if not cushion.is_cubic else cushion
-
-    def law(y1, velocity, t=0.0):
-        return -factor * continued.force(y1, velocity)
-
-    return law
+    """The actuator's bias as a function of the slide's state, ``law(y1, y1_t, t) -> -F``: the simulator-agnostic
+    :func:`crossval.engines.base.slide_force`.  The Python callback and the compiled callback's guard
+    (:func:`verify_cushion`) both evaluate it."""
+    return slide_force(scenario)
 
 
 def python_callback(scenario: Scenario):
@@ -555,16 +524,6 @@ def verify_cushion(engine: str, model, data, scenario: Scenario, kind: str) -> N
 def _library_path() -> str:
     entry = _C_CALLBACK[0] if _C_CALLBACK else None
     return entry[0]._name if isinstance(entry, tuple) else "(none loaded)"
-
-
-def check_curve_range(scenario: Scenario, main_disp) -> None:
-    """A measured curve compressed beyond its end fails the run (the callback continued linearly meanwhile)."""
-    cushion = scenario.cushion
-    if cushion.is_cubic or cushion.extrapolate == "linear" or scenario.excitation.prescribed:
-        return
-    y = np.asarray(main_disp)
-    deepest = float(y.max() if cushion.contact == "unilateral" else np.max(np.abs(y)))
-    cushion.force(deepest)  # raises CushionRangeError naming the compression
 
 
 @contextlib.contextmanager

@@ -101,9 +101,9 @@ from ...metrics import Tolerance
 from ...reference.common import rayleigh_beta
 from ...result import TimeHistory
 from ...scenario import Scenario
-from ..base import Capabilities, Setting
+from ..base import Capabilities, Setting, check_curve_range, sample_period, whole_samples
 from .chain import cushion_frequency
-from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion, check_curve_range,
+from .common import (INTEGRATORS, STABILITY_LIMIT, DivergenceWatch, MujocoBase, add_cushion,
                      cushion_callback, cushion_installed, main_body_factor, mujoco, time_steps, verify_cushion)
 
 #: ``dt = "auto"``: this fraction of the explicit stability limit (highest frequency of the flex)
@@ -324,12 +324,7 @@ def damped_step_limit(omega: float, beta: float, integrator: str) -> float:
 def step_plan(scenario: Scenario, settings: dict) -> tuple[float, int, int]:
     """(step [s], steps per sample, samples): ``AUTO_STEP_FRACTION`` of the explicit limit for ``"auto"``, shortened
     so whole samples end on the window."""
-    target = FlexEngine().time_step(scenario, settings)
-    from .common import sample_period  # "auto": held in samples per period (common.sample_period)
-
-    every = max(1, int(round(sample_period(scenario, settings) / target)))
-    intervals = max(1, math.ceil(scenario.drop.duration / (every * target) - 1e-9))
-    return scenario.drop.duration / (intervals * every), every, intervals + 1
+    return whole_samples(scenario, FlexEngine().time_step(scenario, settings), sample_period(scenario, settings))
 
 
 def drop_spec(scenario: Scenario, settings: dict) -> mujoco.MjSpec:
