@@ -25,9 +25,20 @@ MATRIX = pytest.mark.xdist_group("engine-matrix")
 LONG_DROPS = {("physical_drop", None), ("damped_drop", "mujoco-flex")}
 
 
+#: engines whose drops cost seconds each at the defaults (measured alone, 0.05 s windows: drake 3.5-4.5 s,
+#: drake-discrete 2-2.5 s, chain-exact 6-9 s, pybullet 1.5 s, 17 s on a damped beam, dart 4-15 s at its 3e-7 s step):
+#: in the default run on the scenarios that between them use each of their paths (the cubic law, beam damping, a
+#: prescribed pulse, unilateral contact);
+#: every scenario with ``-m slow`` and in CI
+SLOW_ENGINES = {"drake", "drake-discrete", "chain-exact", "pybullet", "dart"}
+SLOW_ENGINE_DEFAULT_SCENARIOS = {"hao_chen_2015", "damped_drop", "shock_half_sine", "unilateral_baseline"}
+
+
 def matrix_case(scenario_name: str, engine_name: str):
-    """One (scenario, engine) case of the matrix, marked slow when it is one of :data:`LONG_DROPS`."""
-    long = (scenario_name, None) in LONG_DROPS or (scenario_name, engine_name) in LONG_DROPS
+    """One (scenario, engine) case of the matrix, marked slow when it is one of :data:`LONG_DROPS` or a
+    :data:`SLOW_ENGINES` drop outside :data:`SLOW_ENGINE_DEFAULT_SCENARIOS`."""
+    long = (scenario_name, None) in LONG_DROPS or (scenario_name, engine_name) in LONG_DROPS or (
+        engine_name in SLOW_ENGINES and scenario_name not in SLOW_ENGINE_DEFAULT_SCENARIOS)
     return pytest.param(scenario_name, engine_name, marks=[pytest.mark.slow] if long else [])
 
 
