@@ -46,6 +46,11 @@ class ScenarioRuns:
     cross_comparisons: dict[str, PairComparison] = field(default_factory=dict)
     #: the linear reference against the large-rotation one: the linear theory's model-form error
     model_form: PairComparison | None = None
+    #: engine -> comparison against the exact solution of its own discrete model (``Capabilities.exact_model``):
+    #: its integration error; that engine's own comparison is the model's discretisation error
+    integration: dict[str, PairComparison] = field(default_factory=dict)
+    #: engine -> why its error is not split here (the exact model did not run, or ran another discrete model)
+    integration_notes: dict[str, str] = field(default_factory=dict)
     #: reference engine -> channel -> numerical uncertainty of its peak (GCI)
     uncertainty: dict = field(default_factory=dict)
     uncertainty_errors: dict[str, str] = field(default_factory=dict)
@@ -200,9 +205,32 @@ def assemble(scn: Scenario, results: dict[str, EngineRun], cfc: int | None = Non
                 continue
             target = runs.comparisons if ref_kinematics == kinematics else runs.cross_comparisons
             target[name] = comparison
+    _split_errors(runs)
     if linear is not None:
         _equivalent_pulse(runs, linear)
     return runs
+
+
+def _split_errors(runs: ScenarioRuns) -> None:
+    """Each engine with an exact model (``Capabilities.exact_model``) against that model's run, where both ran
+    the same discrete model (its ``model_settings`` agree): the integration part of the engine's error."""
+    for name, outcome in runs.outcomes.items():
+        caps = engines.get(name).CAPABILITIES
+        if not caps.exact_model or not outcome.ok:
+            continue
+        exact = runs.result(caps.exact_model)
+        if exact is None:
+            runs.integration_notes[name] = f"`{caps.exact_model}` did not run"
+            continue
+        differ = [k for k in caps.model_settings if outcome.result.settings.get(k) != exact.settings.get(k)]
+        if differ:
+            runs.integration_notes[name] = (f"`{caps.exact_model}` ran another discrete model ("
+                                            + ", ".join(f"{k} {exact.settings.get(k)!r} vs {outcome.result.settings.get(k)!r}"
+                                                        for k in differ) + ")")
+            continue
+        comparison = _compare(runs, exact, outcome.result, f"{name} integration", full=False)
+        if comparison is not None:
+            runs.integration[name] = comparison
 
 
 def _settings_for(scn: Scenario, name: str, overrides: dict | None, profiles: bool) -> dict:

@@ -45,6 +45,7 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
     out.append(_extrema(runs))
     out.append(_model_form(runs))
     out.append(_errors(runs))
+    out.append(_split(runs))
     written = []
     figure = figures / f"{scn.name}_histories.png"
     if _history_figure(runs, figure, capabilities, order):
@@ -94,10 +95,11 @@ def scenario_page(runs, folder: Path, figures: Path, capabilities: dict, order) 
                    f"({allowable / 1e6:.0f} MPa; elastic limit {scn.beam.elastic_limit / 1e6:.0f} MPa).\n")
         out.append(decisions_markdown(runs))
     out.append(_provenance(runs))
-    exported = [e for e, o in runs.outcomes.items() if o.ok and (folder / "models" / f"{scn.name}.{e}.xml").exists()]
-    for engine in exported:
-        out.append(f"\nThe {engine} model of this scenario (default settings) is [`models/{scn.name}.{engine}.xml`]"
-                   f"(models/{scn.name}.{engine}.xml): it opens on its own in the simulator's viewer.\n")
+    for engine, outcome in runs.outcomes.items():
+        for path in sorted((folder / "models").glob(f"{scn.name}.{engine}.*")) if outcome.ok else ():
+            out.append(f"\nThe {engine} model of this scenario (default settings) is [`models/{path.name}`]"
+                       f"(models/{path.name}): it loads on its own in the simulator (its viewer for MuJoCo's MJCF, "
+                       "Drake's parser for its SDFormat).\n")
     page = folder / f"{scn.name}.md"
     atomic_write_text(page, "".join(out))
     return written + [page]
@@ -238,6 +240,47 @@ def _errors(runs) -> str:
                                "time shift", "ISO R", "requirement band", "verdict", "claimed band", "claim"], rows))
     for key, message in runs.comparison_errors.items():
         out.append(f"\nComparison {key} failed: {message}\n")
+    return "".join(out)
+
+
+def _signed(c) -> float:
+    """``(|compared peak| - |reference peak|) / |reference peak|``: the peak error with its sign (the split's parts
+    then add up)."""
+    return (c.compared_peak.abs - c.reference_peak.abs) / c.reference_peak.abs
+
+
+def _split(runs) -> str:
+    """Each engine with an exact solution of its own discrete model: its error against its reference as that
+    model's discretisation (exact solution against the reference) plus the engine's integration (engine against
+    the exact solution)."""
+    if not runs.integration and not runs.integration_notes:
+        return ""
+    out = ["\n## Discretisation and integration\n\nAn engine whose discrete model has an exact in-house solution "
+           "(a rigid-link chain: `chain-exact`, the same links, masses and springs integrated to round-off) has its "
+           "error against its reference split in two: how well the discrete model represents the beam "
+           "(discretisation: the exact solution against the reference) and how well the engine integrates that "
+           "model (integration: the engine against the exact solution). Signed peak errors, |peak| against |peak|; "
+           "the parts add up to the total to first order.\n\n"]
+    rows = []
+    for engine, integration in runs.integration.items():
+        exact = integration.reference_engine
+        total, discretisation = runs.comparisons.get(engine), runs.comparisons.get(exact)
+        for channel in COMPARED:
+            if channel not in integration.channels:
+                continue
+            parts = [total.channels.get(channel) if total else None,
+                     discretisation.channels.get(channel) if discretisation else None, integration.channels[channel]]
+            rows.append([f"`{engine}`", LABEL[channel]]
+                        + [percent(_signed(c), 4) if c is not None else "–" for c in parts])
+    if rows:
+        reference = next(iter(runs.integration.values()))
+        against = runs.comparisons.get(next(iter(runs.integration)))
+        ref_name = against.reference_engine if against else "its reference"
+        out.append(markdown_table(["engine", "channel", f"total (engine vs `{ref_name}`)",
+                                   f"discretisation (`{reference.reference_engine}` vs `{ref_name}`)",
+                                   f"integration (engine vs `{reference.reference_engine}`)"], rows))
+    for engine, note in runs.integration_notes.items():
+        out.append(f"\n`{engine}`: not split: {note}.\n")
     return "".join(out)
 
 

@@ -411,7 +411,10 @@ def _calibration_markdown(calibration: Mapping, figure_name: str) -> str:
     out.append(markdown_table(["engine", "rule", "links N", "EI_eff/EI static", "EI_eff/EI from f1",
                                "EI_eff/EI from f2", "f1 [Hz]", "f2 [Hz]", "spring scale s"], table))
     out.append("\n`f1-matched` and `f1f2-matched` reproduce f1 (and f2) by construction: their 1.000000 is the "
-               "eigen-solver's round-off, not a measurement.\n")
+               "eigen-solver's round-off, not a measurement. Every hinge chain takes these springs from the same "
+               "rules (`crossval/reference/chain.py`): the `mujoco` rows hold for `mujoco-native`, `drake`, "
+               "`drake-discrete` and `chain-exact` too (their mass matrices agree with MuJoCo's to 5e-12, "
+               "tests/test_chain_exact.py).\n")
     if calibration.get("answer"):
         out.append(f"\n**What to set in MuJoCo for a beam of E, I, L.** {calibration['answer']}\n")
     return "".join(out)
