@@ -29,17 +29,21 @@ LONG_DROPS = {("physical_drop", None), ("damped_drop", "mujoco-flex")}
 #: drake-discrete 2-2.5 s, chain-exact 6-9 s, pybullet 1.5 s, 17 s on a damped beam, dart 4-15 s at its 3e-7 s step):
 #: in the default run on the scenarios that between them use each of their paths (the cubic law, beam damping, a
 #: prescribed pulse, unilateral contact);
-#: every scenario with ``-m slow`` and in CI
+#: every scenario with ``-m slow`` (marked ``every_scenario`` too: CI's runs under other BLAS kernels leave them
+#: out, their paths are the four scenarios' and ``all --check`` reruns every one of their drops)
 SLOW_ENGINES = {"drake", "drake-discrete", "chain-exact", "pybullet", "dart"}
 SLOW_ENGINE_DEFAULT_SCENARIOS = {"hao_chen_2015", "damped_drop", "shock_half_sine", "unilateral_baseline"}
 
 
 def matrix_case(scenario_name: str, engine_name: str):
     """One (scenario, engine) case of the matrix, marked slow when it is one of :data:`LONG_DROPS` or a
-    :data:`SLOW_ENGINES` drop outside :data:`SLOW_ENGINE_DEFAULT_SCENARIOS`."""
-    long = (scenario_name, None) in LONG_DROPS or (scenario_name, engine_name) in LONG_DROPS or (
-        engine_name in SLOW_ENGINES and scenario_name not in SLOW_ENGINE_DEFAULT_SCENARIOS)
-    return pytest.param(scenario_name, engine_name, marks=[pytest.mark.slow] if long else [])
+    :data:`SLOW_ENGINES` drop outside :data:`SLOW_ENGINE_DEFAULT_SCENARIOS` (that one ``every_scenario`` too)."""
+    marks = []
+    if engine_name in SLOW_ENGINES and scenario_name not in SLOW_ENGINE_DEFAULT_SCENARIOS:
+        marks = [pytest.mark.slow, pytest.mark.every_scenario]
+    elif (scenario_name, None) in LONG_DROPS or (scenario_name, engine_name) in LONG_DROPS:
+        marks = [pytest.mark.slow]
+    return pytest.param(scenario_name, engine_name, marks=marks)
 
 
 @functools.lru_cache(maxsize=None)
