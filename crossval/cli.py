@@ -166,7 +166,7 @@ def cmd_run(args) -> int:
     result = outcome.result
     engine = engines.get(args.engine)
     uncertainty = {}
-    if engine.CAPABILITIES.reference and not args.no_uncertainty:
+    if engine.FORMAL_ORDER is not None and not args.no_uncertainty:  # a reference, or an exact model's solution
         uncertainty = reference_uncertainty(args.engine, scn, settings, fine=result)
     warnings = validity.result_warnings(engine, scn, result)
     for w in warnings:
@@ -725,7 +725,8 @@ def build_parser() -> argparse.ArgumentParser:
     json_arg(p, "the peaks, settings, versions, uncertainty and warnings")
     p.add_argument("--csv", metavar="FILE", help="write the time history as CSV")
     p.add_argument("--no-uncertainty", action="store_true",
-                   help="reference engines: skip the numerical uncertainty (two coarser runs)")
+                   help="reference engines and chain-exact: skip the numerical uncertainty (two more runs: coarser "
+                        "for a reference, tighter tolerances for chain-exact)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("modes", help="natural frequencies of the critical component")

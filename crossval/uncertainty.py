@@ -53,14 +53,39 @@ def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mappin
     engine = engines.get(engine_name)
     resolved = engine.resolve_settings(scenario, settings)
     levels = engine.refinement_levels(scenario, resolved)
-    runs = [fine if fine is not None else engine.run(scenario, levels[0][0])]
-    runs += [engine.run(scenario, level) for level, _ in levels[1:]]
     ratios = spacing_ratios([h for _, h in levels])
     rel_floor = engine.PEAK_REL_FLOOR
+    if levels[0][0] != resolved:  # the engine refines below the run (Engine.refinement_levels)
+        run = fine if fine is not None else engine.run(scenario, resolved)
+        runs = [run if level == resolved else engine.run(scenario, level) for level, _ in levels]
+        return {channel: run_uncertainty(run, runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)
+                for channel in run.channels}
+    runs = [fine if fine is not None else engine.run(scenario, levels[0][0])]
+    runs += [engine.run(scenario, level) for level, _ in levels[1:]]
     out = {}
     for channel in runs[0].channels:
         out[channel] = peak_uncertainty(runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)
     return out
+
+
+def run_uncertainty(run: TimeHistory, runs, channel: str, ratios, formal_order: float,
+                    rel_floor: float = 1e-12) -> NumericalUncertainty:
+    """u_num of ``run``'s sampled peak of ``channel`` from three runs finer than it or as fine (fine to coarse,
+    ``runs``): its between-sample peak's distance from their extrapolated one (from the finest where the three do
+    not extrapolate), plus their GCI, plus its own sampling deficit. Where the levels coarser than the run leave the
+    asymptotic range (an explicit integrator at its stability bound, say) the finer three still are in it."""
+    vertices = [vertex_peak(r.time, r.channels[channel]) for r in runs]
+    res = gci(vertices, ratios, formal_order, rel_floor=rel_floor, coarse_bound=True)
+    sampled = run.peak(channel).abs
+    vertex = vertex_peak(run.time, run.channels[channel])
+    extrapolates = res.extrapolated == res.extrapolated  # not NaN
+    target = res.extrapolated if extrapolates else vertices[0]
+    distance, deficit = abs(vertex - target), abs(vertex - sampled)
+    u = distance + res.u + deficit
+    note = "; ".join(([res.note] if res.note else [])
+                     + [f"plus the run's distance {distance:.3g} from the finer levels' "
+                        f"{'extrapolation' if extrapolates else 'finest'} and its sampling deficit {deficit:.3g}"])
+    return dataclasses.replace(res, value=sampled, u=u, u_rel=u / sampled if sampled else float("inf"), note=note)
 
 
 def peak_uncertainty(runs, channel: str, ratios, formal_order: float, rel_floor: float = 1e-12) -> NumericalUncertainty:

@@ -10,7 +10,9 @@ Tolerances and where they come from:
 - MuJoCo approaching the exact chain as its step falls (rk4: fourth order), numbers measured in
   :func:`test_mujoco_converges_to_the_exact_chain`;
 - against fem-nl: the mujoco engine's own claim, the same discrete model;
-- rtol tightened 100x: the engine's stated ``RTOL_UNCERTAINTY``.
+- rtol tightened 100x, and the GCI's u_num over rtol / 100, rtol / 10, rtol: the engine's stated
+  ``RTOL_UNCERTAINTY``; the u_num must cover the distance to MuJoCo's rk4 at a tiny step (an independent integrator
+  of the same chain).
 """
 
 from __future__ import annotations
@@ -139,6 +141,26 @@ def test_mujoco_converges_to_the_exact_chain(baseline_scenario, tight):
         coarse, fine = errors[1e-6][channel], errors[2.5e-7][channel]
         assert fine <= coarse or fine < 1e-8, f"{channel}: {coarse:.3g} at 1e-6 s, {fine:.3g} at 2.5e-7 s"
         assert fine < 1e-4, f"{channel}: {fine:.3g} at 2.5e-7 s"
+
+
+def test_its_gci_bounds_its_error_against_an_independent_integrator(baseline_scenario):
+    """u_num of the default run (the GCI over rtol 1e-12, 1e-11 and the run's 1e-10) covers the run's distance
+    from MuJoCo's rk4 at dt = 2.5e-7 s (the same chain by another integrator: 5.2e-9 from rtol 1e-12 on every
+    peak) on each beam peak, and stays within the stated ``RTOL_UNCERTAINTY``. Measured: u_rel 2.1e-7, 6.0e-6,
+    4.7e-7 (tip_rel_disp, tip_rel_acc, root_stress; mostly the sampled peak's deficit), distances 3e-13, 9.8e-7,
+    4e-10."""
+    pytest.importorskip("mujoco", reason="the mujoco package is not installed")
+    from conftest import default_run
+
+    from crossval.uncertainty import reference_uncertainty
+
+    run = default_run("chain-exact", "hao_chen_2015")
+    uncertainty = reference_uncertainty("chain-exact", baseline_scenario, fine=run)
+    independent = engines.get("mujoco").run(baseline_scenario, {"integrator": "rk4", "dt": 2.5e-7})
+    for channel in BEAM_CHANNELS:
+        u = uncertainty[channel]
+        assert abs(run.peak(channel).abs - independent.peak(channel).abs) <= u.u, (channel, u.line())
+        assert u.u_rel < RTOL_UNCERTAINTY, (channel, u.line())
 
 
 def test_within_mujocos_claim_of_fem_nl():

@@ -22,6 +22,10 @@ Numerical uncertainty, rtol 1e-10 against 1e-12, relative on the peaks (tip_rel_
 hao_chen_2015 (DOP853) 2.1e-13, 9.8e-7, 4.2e-10 (rtol 1e-9: 1.0e-5 on tip_rel_acc); damped_drop (Radau) 4.6e-11,
 3.6e-11, 4.8e-11.  tests/test_chain_exact.py holds rtol / 100 within :data:`RTOL_UNCERTAINTY` on the baseline.
 MuJoCo's rk4 at dt = 2.5e-7 s is within 5.2e-9 of it on every peak (the same model, a different integrator).
+Its u_num by the GCI (``refinement_levels``: rtol / 100, rtol / 10 and the run's rtol, order 1 in rtol; reported by
+``crossval run SCENARIO --engine chain-exact``, not in ``all``, where it would add ~2.7 runs' time to every
+scenario): hao_chen_2015 2.1e-7, 6.0e-6, 4.7e-7 relative, mostly the sampled peaks' deficit against their
+between-sample peaks; tests/test_chain_exact.py checks it covers the distance to that rk4 run.
 
 Kinks.  A prescribed pulse's force has a kink at its end (its whole slope drops to zero): the window is integrated
 in two pieces split there, so no step straddles it and the first step after it starts fresh.  A unilateral
@@ -53,6 +57,8 @@ from .hinge_chain import CHAIN_SETTINGS, EXACT_MODEL, SAMPLE_SETTING, FULL_LINKS
 #: the relative movement of the peaks when rtol is tightened 100x, bound on the shipped scenarios (measured
 #: worst in the module docstring: 9.8e-7 on tip_rel_acc)
 RTOL_UNCERTAINTY = 1e-5
+#: the factor between the three tolerances of the GCI (``refinement_levels``: rtol / 100, rtol / 10, rtol)
+RTOL_RATIO = 10.0
 #: DOP853's mean step at rtol 1e-10 times the chain's highest circular frequency (hao_chen_2015, 10 links: 5.5 us
 #: at 80 kHz), for the run plan's estimate of its steps
 STEP_PHASE = 2.7
@@ -93,6 +99,9 @@ class ChainExactEngine(Engine):
                   "tip_rel_acc": Tolerance(0.005, 0.0, _TARGET.format(0.16)),
                   "root_stress": Tolerance(0.003, 0.0, _TARGET.format(0.11))}
     CAPABILITIES = Capabilities("large-rotation", modes=True)
+    #: of the peaks in rtol: an error-per-step control's global error is proportional to its tolerance (Hairer,
+    #: Norsett & Wanner I, II.4; measured 1.0e-5 at rtol 1e-9 against 9.8e-7 at 1e-10 on tip_rel_acc)
+    FORMAL_ORDER = 1.0
     BENCH_TARGET_S = 10.0
     COST_HINT_S = 8.0  # scheduling weight of ``all`` (Engine.COST_HINT_S), not a target
 
@@ -125,6 +134,16 @@ class ChainExactEngine(Engine):
     def cost(self, scenario, settings):
         plan = self.plan(scenario, settings)
         return plan.steps * plan.unknowns
+
+    def refinement_levels(self, scenario, settings):
+        """Its numerical uncertainty by the GCI (``crossval.uncertainty``): the tolerance tightened
+        :data:`RTOL_RATIO` times, twice (rtol / 100, rtol / 10, rtol, fine to coarse), the chain unchanged (its
+        discretisation is the model, not an error). Tighter, not looser: above rtol ~1e-10 DOP853's step is bound by
+        the top chain modes' stability, its error no longer follows the tolerance (hao_chen_2015, tip_rel_acc:
+        9.1e-6, 9.3e-6, 8.1e-6 off at rtol 1e-9, 1e-8, 1e-7 in 4900, 4852, 5395 steps; 6.3e-7, 5.5e-8 at 1e-10,
+        1e-11 against 1e-12)."""
+        rtol = settings["rtol"]
+        return [({**settings, "rtol": rtol / RTOL_RATIO**k}, 1.0 / RTOL_RATIO**k) for k in (2, 1, 0)]
 
     def _modes(self, scenario, settings, count):
         return solver.chain_frequencies(scenario.beam, settings["links"], settings["rotary_inertia"],
