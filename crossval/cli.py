@@ -652,22 +652,24 @@ def cmd_check(args) -> int:
         return 0
     g = STANDARD_GRAVITY
     f_main = numbers["main_body_frequency_hz"]
+    pulse = scn.excitation.prescribed  # then the cushion and the drop height are not used: the pulse's own figures
     lines = [
         ("first beam frequency", f"{numbers['first_beam_frequency_hz']:.4g} Hz"),
-        ("main-body frequency", f"{f_main:.4g} Hz" if f_main == f_main else "– (a measured curve: it changes along "
-                                                                          "the stroke)"),
-        ("impact velocity", f"{numbers['impact_velocity_m_s']:.4g} m/s"),
-        ("cushion compression", f"{1e3 * numbers['compression_m']:.4g} mm" if numbers["compression_m"] < float("inf")
+        ("pulse frequency 1 / (2 T)" if pulse else "main-body frequency",
+         f"{f_main:.4g} Hz" if f_main == f_main else "– (a measured curve: it changes along the stroke)"),
+        ("velocity change" if pulse else "impact velocity", f"{numbers['impact_velocity_m_s']:.4g} m/s"),
+        ("table travel in the pulse" if pulse else "cushion compression",
+         f"{1e3 * numbers['compression_m']:.4g} mm" if numbers["compression_m"] < float("inf")
          else "beyond the curve's end: the drop's energy is more than the curve stores (the run will fail there)"),
-        ("peak deceleration", f"{numbers['peak_deceleration_m_s2']:.4g} m/s^2 "
-                              f"({numbers['peak_deceleration_m_s2'] / g:.3g} g)"),
+        ("pulse peak" if pulse else "peak deceleration",
+         f"{numbers['peak_deceleration_m_s2']:.4g} m/s^2 ({numbers['peak_deceleration_m_s2'] / g:.3g} g)"),
         ("static tip deflection (1 g)", f"{1e3 * numbers['static_deflection_m']:.4g} mm"),
         ("quasi-static root stress", f"{numbers['quasi_static_stress_pa'] / 1e6:.4g} MPa against the allowable "
                                      f"{scn.beam.allowable_stress / 1e6:.4g} MPa (margin {100 * margin:+.0f} %): the "
                                      "order of the answer; a short impact can amplify it up to ~2x"),
         ("slenderness L/c", f"{numbers['slenderness']:.4g} (a beam for L/c >= 10)"),
-        ("frequency ratio f1 / f_main", f"{numbers['frequency_ratio']:.4g}" if numbers["frequency_ratio"] ==
-         numbers["frequency_ratio"] else "–"),
+        ("frequency ratio f1 / f_pulse" if pulse else "frequency ratio f1 / f_main",
+         f"{numbers['frequency_ratio']:.4g}" if numbers["frequency_ratio"] == numbers["frequency_ratio"] else "–"),
     ]
     print(f"{scn.name} ({scn.source or 'overrides'}): valid; closed-form estimates, no engine run:")
     for label, text in lines:

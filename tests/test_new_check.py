@@ -81,3 +81,15 @@ def test_check_refuses_a_broken_file_in_one_line(tmp_path):
     path.write_text('extends = "hao_chen_2015"\n[beam]\nlength = -1\n')
     proc = cli("check", str(path))
     assert proc.returncode == 2 and "beam.length" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_check_of_a_pulse_names_the_pulses_figures_not_the_cushions():
+    """Under a prescribed pulse the cushion and the drop height are not used: the lines say pulse, velocity change
+    and travel (``estimates``' values for a pulse), never a cushion compression or an impact velocity."""
+    proc = cli("check", "shock_half_sine")
+    assert proc.returncode == 0, proc.stderr
+    for line in ("pulse frequency 1 / (2 T)", "velocity change", "table travel in the pulse", "pulse peak",
+                 "frequency ratio f1 / f_pulse"):
+        assert line in proc.stdout, line
+    assert "cushion compression" not in proc.stdout and "impact velocity" not in proc.stdout
+    assert "cushion compression" in cli("check", "hao_chen_2015").stdout
