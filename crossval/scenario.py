@@ -477,6 +477,28 @@ def _coerce(key: str, value: Any, annotation: str) -> Any:
     return value
 
 
+#: keys whose value is one of a few names: checked with the key itself, so each file's every mistake is named at
+#: once whatever else is wrong in it
+_KEY_CHOICES = {"cushion.contact": CONTACT_MODES, "cushion.extrapolate": ("none", "linear"), "beam.section": SECTIONS}
+
+
+def _shape_problems(beam: Mapping[str, Any]) -> list[str]:
+    """What the beam's section (read and checked, or the default circle) needs of the section keys ``beam`` holds
+    (each read and checked, or absent: 0), one problem each."""
+    shape = beam.get("section", "circle")
+    if shape not in SECTIONS:
+        return []  # named with its key
+    size = {key: beam.get(key, 0.0) for key in _SECTION_KEYS[shape]}
+    if any(v is None for v in size.values()):  # a size that could not be read is named with its key
+        return []
+    out = [f"beam.{key}: a {shape} section needs beam.{key} > 0 (got {v!r})" for key, v in size.items() if v <= 0]
+    # a radius <= 0 is named just above; the order of two positive radii here
+    if shape == "tube" and min(size.values()) > 0 and size["inner_radius"] >= size["outer_radius"]:
+        out.append(f"beam.inner_radius: must be below beam.outer_radius ({size['inner_radius']:g} >= "
+                   f"{size['outer_radius']:g})")
+    return out
+
+
 def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "") -> Scenario:
     """Build and validate a scenario from a nested dict (as read from TOML). Every mistake of the file is found in
     one pass: one problem raises a ScenarioError, several a :class:`ScenarioErrors` listing each (one line each,
@@ -524,9 +546,15 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
         for k, v in table.items():
             if k in types and k not in _DERIVED:
                 value = attempt(_coerce, f"{section}.{k}", v, types[k])
+                choices = _KEY_CHOICES.get(f"{section}.{k}")
+                if value is not None and choices and value not in choices:
+                    problems.append(f"{section}.{k}: must be one of {', '.join(choices)}, got {value!r}")
+                    value = None
                 if value is None:
                     complete = False
                 kwargs[k] = value
+        if section == "beam":  # the section's own keys, whatever else of the beam is wrong
+            problems.extend(_shape_problems(kwargs))
         if section == "cushion" and complete:
             table_rows = attempt(_curve_table, table, source)
             if table_rows is None:
@@ -538,31 +566,15 @@ def from_dict(data: Mapping[str, Any], name: str = "scenario", source: str = "")
                 kwargs.setdefault("e", 0.0)
         if complete:
             sections[section] = cls(**kwargs)
-    if len(sections) == len(_SECTIONS):  # what needs the whole sections (their own checks passed)
-        cushion, beam = sections["cushion"], sections["beam"]
-        if cushion.contact not in CONTACT_MODES:
-            problems.append(f"cushion.contact: must be one of {', '.join(CONTACT_MODES)}, got {cushion.contact!r}")
-        if cushion.extrapolate not in ("none", "linear"):
-            problems.append(f"cushion.extrapolate: must be none or linear, got {cushion.extrapolate!r}")
-        if beam.section not in SECTIONS:
-            problems.append(f"beam.section: must be one of {', '.join(SECTIONS)}, got {beam.section!r}")
-        else:
-            for key in _SECTION_KEYS[beam.section]:
-                if getattr(beam, key) <= 0:
-                    problems.append(f"beam.{key}: a {beam.section} section needs beam.{key} > 0 (got "
-                                    f"{getattr(beam, key)!r})")
-            # a radius <= 0 is named just above; the order of two positive radii here
-            if beam.section == "tube" and min(beam.inner_radius, beam.outer_radius) > 0 \
-                    and beam.inner_radius >= beam.outer_radius:
-                problems.append(f"beam.inner_radius: must be below beam.outer_radius ({beam.inner_radius:g} >= "
-                                f"{beam.outer_radius:g})")
-        if beam.damping_ratio >= 1:
-            problems.append(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
-                            "(use a fraction below 1, e.g. 0.02 for 2 %)")
+    beam = sections.get("beam")
+    if beam is not None and beam.damping_ratio >= 1:
+        problems.append(f"beam.damping_ratio: {beam.damping_ratio:g} is not a structural damping ratio "
+                        "(use a fraction below 1, e.g. 0.02 for 2 %)")
+    if "excitation" in sections and "drop" in sections:
         attempt(_check_excitation, sections["excitation"], sections["drop"])
-        if not problems:  # proportions between inputs mean something only once each input is right
-            attempt(_check_proportions, sections["main_body"], cushion, beam, sections["excitation"],
-                    sections["drop"])
+    if len(sections) == len(_SECTIONS) and not problems:  # proportions between inputs mean something only once
+        attempt(_check_proportions, sections["main_body"], sections["cushion"], beam, sections["excitation"],
+                sections["drop"])  # each input is right
     coupling = attempt(_coerce, "coupling", data.get("coupling", "two-way"), "str")
     if coupling is not None and coupling not in COUPLING_MODES:
         problems.append(f"coupling: must be one of {', '.join(COUPLING_MODES)}, got {coupling!r}")

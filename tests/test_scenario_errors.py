@@ -36,6 +36,31 @@ def test_five_mistakes_give_five_lines(tmp_path):
     assert "did you mean 'main_body.mass'" in proc.stderr
 
 
+#: five more, of kinds the checks of a whole section used to hold back until every section was right: a choice
+#: (contact, extrapolate) is checked with its key, a tube's missing inner radius with the beam's keys
+CHOICES = '''extends = "hao_chen_2015"
+[cushion]
+contact = "sideways"
+extrapolate = "quadratic"
+[beam]
+section = "tube"
+outer_radius = 0.003
+tip_mass = "heavy"
+[drop]
+duration = 0
+'''
+
+
+def test_choices_and_section_keys_are_named_with_the_rest(tmp_path):
+    path = tmp_path / "choices.toml"
+    path.write_text(CHOICES)
+    proc = cli("check", str(path))
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 2 and len(lines) == 5 and all(line.startswith("error: ") for line in lines), lines
+    for key in ("cushion.contact", "cushion.extrapolate", "beam.tip_mass", "beam.inner_radius", "drop.duration"):
+        assert any(line.startswith(f"error: {key}:") for line in lines), (key, lines)
+
+
 def test_one_mistake_is_still_one_line(tmp_path):
     path = tmp_path / "one.toml"
     path.write_text('extends = "hao_chen_2015"\n[beam]\nlength = -0.1\n')
