@@ -72,6 +72,21 @@ def test_scale_following_rules_keep_every_shipped_drop_at_its_measured_numbers(n
     assert scaling.time_unit(scn) == 1.0
 
 
+def test_the_spans_are_the_shipped_drops_own():
+    """Each span is the shipped drops' extremes, widened by 2 % at most (the rounding margin its comment states):
+    the constants record where the defaults were measured, and cannot be wider than what was measured."""
+    from crossval.engines.exudyn.common import MEASURED_STEP
+
+    drops = [scenario.load(name) for name in DROPS]
+    measured = {"FIRST_PERIOD_SPAN": [scaling.first_period(s) for s in drops],
+                "MAIN_PERIOD_SPAN": [scaling.main_period(s) for s in drops],
+                "PHASE_ERROR_SPAN": [scaling.phase_error(MEASURED_STEP, s) for s in drops]}
+    for name, values in measured.items():
+        low, high = getattr(scaling, name)
+        assert min(values) / 1.02 <= low <= min(values) and max(values) <= high <= 1.02 * max(values), \
+            (name, (low, high), (min(values), max(values)))
+
+
 def test_rules_follow_the_scale_outside_the_shipped_span():
     """On a similar case the automatic steps scale with tau (within the span's edge factor)."""
     from crossval.engines.exudyn.common import auto_step
