@@ -305,6 +305,11 @@ def cmd_compare(args) -> int:
                        cfc=check_cfc(args.cfc), require=require)
 
 
+#: ``srs --low/--high`` at most [Hz]: a drop's accelerations hold nothing near it (the highest frequency the shipped
+#: engines resolve is below 1e5 Hz), and 1/12-octave from 10 Hz to it is 200 lines
+SRS_HIGHEST_HZ = 1e6
+
+
 def cmd_srs(args) -> int:
     """``crossval srs``: the maximax shock response spectrum of one engine's drop."""
     from .pipeline import SRS_CHANNELS, shock_channel
@@ -315,12 +320,23 @@ def cmd_srs(args) -> int:
         raise CrossvalError(f"--channel: must be one of {', '.join(SRS_CHANNELS)}, got {args.channel!r}")
     if not (args.q > 0.5 and args.q < 1e6):
         raise CrossvalError(f"--q: must be in (0.5, 1e6), got {args.q!r}")
+    for flag, value in (("--low", args.low), ("--high", args.high)):
+        if not (math.isfinite(value) and 0 < value <= SRS_HIGHEST_HZ):
+            raise CrossvalError(f"{flag}: must be in (0, {SRS_HIGHEST_HZ:g}] Hz (no drop's response reaches past "
+                                f"1 MHz), got {value!r}")
+    if not args.low < args.high:
+        raise CrossvalError(f"--low {args.low:g} Hz must be below --high {args.high:g} Hz")
     cfc = check_cfc(args.cfc)
     scn = _load(args)
     outcome = engines.run_safely(args.engine, scn, _settings(args))
     if not outcome.ok:
         print(f"error: engine {args.engine} failed: {outcome.error}", file=sys.stderr)
         return 1
+    nyquist = 0.5 / float(outcome.result.time[1] - outcome.result.time[0])
+    if args.high > nyquist:
+        log(f"srs: --high {args.high:g} Hz is above the record's Nyquist frequency {nyquist:.4g} Hz; the "
+            "spectrum stops there")
+        args.high = max(min(args.high, nyquist), args.low)
     try:
         result = filter_history(outcome.result, cfc)
         spectrum = srs(result.time, shock_channel(result, args.channel),

@@ -40,3 +40,21 @@ def test_srs_in_g_is_the_si_spectrum_over_g0():
     rows = [line.split() for line in cli(*argv, "--units", "g").stdout.splitlines()[1:]]
     assert all(row[3] == "g" for row in rows)
     assert np.allclose([float(row[2]) for row in rows], np.array(si) / 9.80665, rtol=1e-4)  # 5 printed digits
+
+
+@pytest.mark.parametrize("args, named", [(["--high", "1e300"], "--high"), (["--low", "0"], "--low"),
+                                          (["--high", "nan"], "--high"), (["--low", "100", "--high", "50"], "--low")])
+def test_srs_frequency_limits_are_refused_before_the_run(args, named):
+    """A band no drop can have (past 1 MHz, empty, not a number) is bad input: one line, exit 2, no run (it printed
+    11,920 lines of 1e300 Hz)."""
+    proc = cli("srs", "hao_chen_2015", *args)
+    assert proc.returncode == 2 and proc.stderr.startswith(f"error: {named}") and proc.stderr.count("\n") == 1, \
+        proc.stderr
+    assert proc.stdout == ""
+
+
+def test_srs_stops_at_the_records_nyquist_frequency():
+    proc = cli("srs", "hao_chen_2015", "--high", "1e5")
+    assert proc.returncode == 0 and "Nyquist" in proc.stderr, proc.stderr
+    highest = float(proc.stdout.splitlines()[-1].split()[0])
+    assert highest < 5e4 + 1, highest  # the fem record's samples, ~1e-5 s apart
