@@ -265,6 +265,21 @@ def test_generated_command_lines_never_escape(argv):
         _check(argv, code, out, err)
 
 
+#: the long search of the slow suite (``python -m pytest -m slow tests/test_fuzz_cli.py``; ~0.13 s a line, about
+#: 20 min on two cores)
+LONG_SEARCH = 10_000
+
+
+@pytest.mark.slow
+@settings(max_examples=LONG_SEARCH, deadline=None, database=None, print_blob=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(command_lines())
+def test_ten_thousand_generated_command_lines_never_escape(argv):
+    with _workspace() as tmp:
+        argv = [a.replace("{tmp}", tmp) for a in argv]
+        _check(argv, *_run(argv))
+
+
 # ------------------------------------------------------------------------------------------ scenario loader
 
 BASE = scenario.to_dict(scenario.load("hao_chen_2015"))
