@@ -652,6 +652,9 @@ def cmd_check(args) -> int:
 
     scn = _load(args)
     check_representable(scn)
+    unused = scenario_mod.unused_keys(scn)
+    for note in unused:
+        log(f"warning: {note}")
     numbers = estimates(scn)
     support = {}
     for name in engines.names():
@@ -662,7 +665,8 @@ def cmd_check(args) -> int:
         support[name] = {"models_it": ok, "reason": why, "defaults_validated": not outside, "outside": outside}
     margin = 1 - numbers["quasi_static_stress_pa"] / scn.beam.allowable_stress
     if args.json:
-        output.emit("check", {"scenario": scn.name, "source": scn.source, "valid": True, "estimates": numbers,
+        output.emit("check", {"scenario": scn.name, "source": scn.source, "valid": True, "unused_keys": unused,
+                              "estimates": numbers,
                               "allowable_pa": scn.beam.allowable_stress, "quasi_static_margin": margin,
                               "engines": support})
         return 0

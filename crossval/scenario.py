@@ -1160,6 +1160,32 @@ def load(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> Scena
     return from_dict(data, name=path.stem, source=str(path))
 
 
+def unused_keys(scn: Scenario) -> list[str]:
+    """One note per key the scenario's own file sets (not what it inherits through ``extends``) that its model does
+    not use, naming the key and why: ``k0``/``e`` beside a curve, ``extrapolate`` without one, the cushion and the
+    drop height under a prescribed pulse (a pulse's keys in a drop are an error: from_dict). The run goes on:
+    each is a warning, not an error (another model of the same file may need the key)."""
+    if not scn.source:
+        return []
+    own = _read(Path(scn.source))
+    cushion = own.get("cushion") if isinstance(own.get("cushion"), Mapping) else {}
+    drop = own.get("drop") if isinstance(own.get("drop"), Mapping) else {}
+    notes = []
+    if scn.excitation.prescribed:
+        for key in cushion:
+            notes.append(f"cushion.{key}: not used under a prescribed pulse (excitation.kind = "
+                         f"\"{scn.excitation.kind}\": the pulse drives the main body, no cushion)")
+        if "height" in drop:
+            notes.append("drop.height: not used under a prescribed pulse (its velocity change is the pulse's)")
+    else:
+        if scn.cushion.curve:
+            notes += [f"cushion.{key}: not used with a curve (the curve is the law)" for key in ("k0", "e")
+                      if key in cushion]
+        elif "extrapolate" in cushion:
+            notes.append("cushion.extrapolate: not used without a cushion.curve (the cubic law holds everywhere)")
+    return notes
+
+
 def shadow_notes() -> list[str]:
     """One line per scenario name found in more than one place on the search path, then one per ``*.toml`` entry
     that is not a regular file and is left out (:func:`skipped_notes`)."""

@@ -84,3 +84,21 @@ def test_a_curve_needs_no_k0_or_e(tmp_path):
     with pytest.raises(ScenarioErrors) as info:
         scenario.load(str(tmp_path / "cubic.toml"))
     assert {p.split("'")[1] for p in info.value.problems} == {"cushion.k0", "cushion.e"}
+
+
+def test_keys_the_model_does_not_use_are_warnings_naming_them(tmp_path):
+    """Set in the file itself and not used by its model: a warning line each on check (exit 0), in its JSON too;
+    what the file inherits through extends is not the file's doing and is not named."""
+    import json
+
+    (tmp_path / "foam.csv").write_text("0.002,600\n0.004,1200\n0.05,3600\n")
+    (tmp_path / "curve.toml").write_text('extends = "hao_chen_2015"\n[cushion]\ncurve = "foam.csv"\nk0 = 5e4\n')
+    (tmp_path / "pulse.toml").write_text('extends = "shock_half_sine"\n[cushion]\ne = 5e8\n[drop]\nheight = 2.0\n')
+    proc = cli("check", str(tmp_path / "curve.toml"))
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("warning:")]
+    assert proc.returncode == 0 and warnings == ["warning: cushion.k0: not used with a curve (the curve is the law)"]
+    proc = cli("check", str(tmp_path / "pulse.toml"), "--json")
+    unused = json.loads(proc.stdout)["unused_keys"]
+    assert proc.returncode == 0 and [u.split(":")[0] for u in unused] == ["cushion.e", "drop.height"], unused
+    assert scenario.unused_keys(scenario.load("shock_half_sine")) == []  # its cushion is hao_chen_2015's
+    assert scenario.unused_keys(scenario.load("tabulated_cushion")) == []
