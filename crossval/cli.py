@@ -620,7 +620,7 @@ def cmd_scales(args) -> int:
         for name in names:
             engines.get(name)  # an unknown engine is a usage error (one line, exit 2)
     cases = select_cases(args.cases) if args.cases else list(CASES)
-    study = scale_study(names, cases, log=log if not args.json else None)
+    study = scale_study(names, cases, log=log if not args.json else None, progress=not args.no_progress)
     if args.json:
         output.emit("scales", study.to_dict())
     else:
@@ -886,6 +886,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated case labels or families (paper, stiffness, length, mass, 'beam E x100'); "
                         "default: all")
     json_arg(p, "the study")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--strict", action="store_true",
                    help="exit 1 unless every engine passes or refuses in one line on every similar case (on the "
                         "beam alone 100x stiffer: or fails flagged outside its validated envelope)")

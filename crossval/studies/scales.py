@@ -54,6 +54,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .. import engines, scenario as scenario_mod
 from ..errors import CrossvalError
+from ..exec.progress import Progress
 from ..result import COMPARED, TimeHistory, jsonable
 from ..scenario import Scenario
 
@@ -280,12 +281,14 @@ def _outside(engine, scn: Scenario) -> dict:
 
 
 def scale_study(engine_names: Sequence[str] | None = None, cases: Sequence[ScaleCase] = CASES,
-                base: Scenario | str = BASE_SCENARIO, log: Callable[[str], None] | None = None) -> ScaleStudy:
+                base: Scenario | str = BASE_SCENARIO, log: Callable[[str], None] | None = None,
+                progress: bool = False) -> ScaleStudy:
     """Run every engine of ``engine_names`` (default: every available one) at its defaults on every case.
 
     The references of the engines' kinematics run once per case at their defaults (every other engine is judged
     against that run, as in ``crossval compare``); a reference asked for itself is also run at its converged
-    settings and judged against them within :data:`REFERENCE_TOLERANCE`.
+    settings and judged against them within :data:`REFERENCE_TOLERANCE`. ``progress``: a progress bar over the
+    engine x case runs (on a terminal: ``crossval scales``).
     """
     start = time.perf_counter()
     base_scn = scenario_mod.load(base) if isinstance(base, str) else base
@@ -294,51 +297,59 @@ def scale_study(engine_names: Sequence[str] | None = None, cases: Sequence[Scale
     for name in names:
         engines.get(name)  # an unknown engine is the user's error (CrossvalError)
     rows = []
-    for c in cases:
-        scn = c.scenario(base_scn)
-        references: dict[str, tuple] = {}
-
-        def reference_run(kinematics: str):
-            ref = engines.REFERENCES[kinematics]
-            if ref not in references:
-                references[ref] = _run(ref, scn)
-            return ref, references[ref]
-
-        for name in names:
-            engine = engines.get(name)
-            ok, why = engine.availability()
-            if not ok:
-                rows.append(ScaleRow(name, c.label, "failed", "", reason=f"unavailable: {why}"))
-                continue
-            ref_name, (ref_result, ref_verdict, ref_reason, ref_wall) = reference_run(engine.CAPABILITIES.kinematics)
-            if engine.CAPABILITIES.reference:  # the reference's defaults against its converged settings
-                if ref_result is None:
-                    rows.append(ScaleRow(name, c.label, ref_verdict, f"{name} converged", wall_time_s=ref_wall,
-                                         reason=ref_reason))
-                else:
-                    fine, verdict, reason, _ = _run(name, scn, engine.converged_settings(scn))
-                    if fine is None:
-                        rows.append(ScaleRow(name, c.label, "no reference", f"{name} converged",
-                                             wall_time_s=ref_wall, reason=f"converged run: {reason}"))
-                    else:
-                        table = {name: {ch: {"rel": REFERENCE_TOLERANCE, "abs_frac": 0.0} for ch in COMPARED}}
-                        rows.append(_judge(name, c.label, f"{name} converged", fine, ref_result, ref_wall, table))
-            else:
-                result, verdict, reason, wall = _run(name, scn)
-                if result is None:
-                    rows.append(ScaleRow(name, c.label, verdict, ref_name, wall_time_s=wall, reason=reason))
-                elif ref_result is None:
-                    rows.append(ScaleRow(name, c.label, "no reference", ref_name, wall_time_s=wall,
-                                         reason=f"{ref_name}: {ref_reason}"))
-                else:
-                    rows.append(_judge(name, c.label, ref_name, ref_result, result, wall, scn.tolerances))
-            rows[-1].outside = _outside(engine, scn)
-            if log:
-                row = rows[-1]
-                worst, channel = row.worst
-                text = f"{100 * worst:.3g} % ({channel})" if channel else row.reason
-                log(f"scales: {name:14s} {c.label:16s} {row.verdict:8s} {row.wall_time_s:7.2f} s  {text}")
+    with Progress(len(cases) * len(names), 0, progress, "scales", "run") as bar:
+        for c in cases:
+            _case_rows(c, base_scn, names, rows, log, bar)
     return ScaleStudy(base_scn.name, list(cases), names, rows, time.perf_counter() - start)
+
+
+def _case_rows(c: ScaleCase, base_scn: Scenario, names: Sequence[str], rows: list, log, bar: Progress) -> None:
+    """Every engine of ``names`` on case ``c``, a row each appended to ``rows`` (``bar`` advanced by one)."""
+    scn = c.scenario(base_scn)
+    references: dict[str, tuple] = {}
+
+    def reference_run(kinematics: str):
+        ref = engines.REFERENCES[kinematics]
+        if ref not in references:
+            references[ref] = _run(ref, scn)
+        return ref, references[ref]
+
+    for name in names:
+        engine = engines.get(name)
+        ok, why = engine.availability()
+        if not ok:
+            rows.append(ScaleRow(name, c.label, "failed", "", reason=f"unavailable: {why}"))
+            bar.update()
+            continue
+        ref_name, (ref_result, ref_verdict, ref_reason, ref_wall) = reference_run(engine.CAPABILITIES.kinematics)
+        if engine.CAPABILITIES.reference:  # the reference's defaults against its converged settings
+            if ref_result is None:
+                rows.append(ScaleRow(name, c.label, ref_verdict, f"{name} converged", wall_time_s=ref_wall,
+                                     reason=ref_reason))
+            else:
+                fine, verdict, reason, _ = _run(name, scn, engine.converged_settings(scn))
+                if fine is None:
+                    rows.append(ScaleRow(name, c.label, "no reference", f"{name} converged",
+                                         wall_time_s=ref_wall, reason=f"converged run: {reason}"))
+                else:
+                    table = {name: {ch: {"rel": REFERENCE_TOLERANCE, "abs_frac": 0.0} for ch in COMPARED}}
+                    rows.append(_judge(name, c.label, f"{name} converged", fine, ref_result, ref_wall, table))
+        else:
+            result, verdict, reason, wall = _run(name, scn)
+            if result is None:
+                rows.append(ScaleRow(name, c.label, verdict, ref_name, wall_time_s=wall, reason=reason))
+            elif ref_result is None:
+                rows.append(ScaleRow(name, c.label, "no reference", ref_name, wall_time_s=wall,
+                                     reason=f"{ref_name}: {ref_reason}"))
+            else:
+                rows.append(_judge(name, c.label, ref_name, ref_result, result, wall, scn.tolerances))
+        rows[-1].outside = _outside(engine, scn)
+        bar.update()
+        if log:
+            row = rows[-1]
+            worst, channel = row.worst
+            text = f"{100 * worst:.3g} % ({channel})" if channel else row.reason
+            log(f"scales: {name:14s} {c.label:16s} {row.verdict:8s} {row.wall_time_s:7.2f} s  {text}")
 
 
 def table_text(study: ScaleStudy) -> str:
