@@ -153,21 +153,26 @@ def cmd_list(args) -> int:
 
 def cmd_run(args) -> int:
     from . import validity
+    from .exec.progress import Progress
     from .uncertainty import reference_uncertainty, uncertainty_json
 
     if args.csv:
         check_writable(args.csv, "--csv")  # before the run, not after it
     scn = _load(args)
     settings = _settings(args)
-    outcome = engines.run_safely(args.engine, scn, settings)
-    if not outcome.ok:
-        print(f"error: engine {args.engine} failed: {outcome.error}", file=sys.stderr)
-        return 1
-    result = outcome.result
     engine = engines.get(args.engine)
-    uncertainty = {}
-    if engine.FORMAL_ORDER is not None and not args.no_uncertainty:  # a reference, or an exact model's solution
-        uncertainty = reference_uncertainty(args.engine, scn, settings, fine=result)
+    verified = engine.FORMAL_ORDER is not None and not args.no_uncertainty  # a reference, or an exact model
+    with Progress(3 if verified else 1, 0, True, f"run {args.engine}", "run") as bar:  # (terminal only)
+        outcome = engines.run_safely(args.engine, scn, settings)
+        bar.update()
+        if not outcome.ok:
+            bar.close()
+            print(f"error: engine {args.engine} failed: {outcome.error}", file=sys.stderr)
+            return 1
+        result = outcome.result
+        uncertainty = {}
+        if verified:
+            uncertainty = reference_uncertainty(args.engine, scn, settings, fine=result, on_run=bar.update)
     warnings = validity.result_warnings(engine, scn, result)
     for w in warnings:
         log(w.line())

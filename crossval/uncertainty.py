@@ -45,19 +45,22 @@ def vertex_peak(time, values) -> float:
 
 
 def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mapping[str, Any] | None = None,
-                          fine: TimeHistory | None = None) -> dict[str, NumericalUncertainty]:
+                          fine: TimeHistory | None = None, on_run=None) -> dict[str, NumericalUncertainty]:
     """Channel -> numerical uncertainty of the peak magnitude of ``engine_name`` on ``scenario`` at ``settings``.
 
-    ``fine`` is the run at ``settings`` if the caller has it (it is not repeated).
+    ``fine`` is the run at ``settings`` if the caller has it (it is not repeated); ``on_run()`` is called after each
+    run this makes (a progress bar's update).
     """
     engine = engines.get(engine_name)
+    if on_run is not None:
+        engine = _Counted(engine, on_run)
     resolved = engine.resolve_settings(scenario, settings)
     levels = engine.refinement_levels(scenario, resolved)
     ratios = spacing_ratios([h for _, h in levels])
     rel_floor = engine.PEAK_REL_FLOOR
-    if levels[0][0] != resolved:  # the engine refines below the run (Engine.refinement_levels)
-        run = fine if fine is not None else engine.run(scenario, resolved)
-        runs = [run if level == resolved else engine.run(scenario, level) for level, _ in levels]
+    if levels[0][1] < 1.0:  # the engine refines below the run: spacings (h1 < h2 < 1), the run the coarsest
+        run = fine if fine is not None else engine.run(scenario, levels[-1][0])
+        runs = [engine.run(scenario, level) for level, _ in levels[:-1]] + [run]
         return {channel: run_uncertainty(run, runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)
                 for channel in run.channels}
     runs = [fine if fine is not None else engine.run(scenario, levels[0][0])]
@@ -66,6 +69,21 @@ def reference_uncertainty(engine_name: str, scenario: Scenario, settings: Mappin
     for channel in runs[0].channels:
         out[channel] = peak_uncertainty(runs, channel, ratios, engine.FORMAL_ORDER, rel_floor)
     return out
+
+
+class _Counted:
+    """An engine whose every ``run`` calls ``on_run()`` after it (the rest of it as the engine's own)."""
+
+    def __init__(self, engine, on_run):
+        self._engine, self._on_run = engine, on_run
+
+    def run(self, *args, **kwargs):
+        result = self._engine.run(*args, **kwargs)
+        self._on_run()
+        return result
+
+    def __getattr__(self, name):
+        return getattr(self._engine, name)
 
 
 def run_uncertainty(run: TimeHistory, runs, channel: str, ratios, formal_order: float,

@@ -44,3 +44,16 @@ def test_scales_counts_each_run_on_a_terminal_and_is_silent_with_no_progress(mon
     assert "scales" in screen.getvalue() and "1/1" in screen.getvalue()
     proc = cli("scales", "--engines", "fem", "--cases", "length x0.01", "--no-progress")
     assert proc.returncode == 0 and "1/1" not in proc.stderr
+
+
+def test_run_counts_its_runs_on_a_terminal(monkeypatch):
+    """A reference's run and its two refinement runs: 3 on the bar; on a pipe nothing but the answer."""
+    import contextlib
+
+    from crossval.cli import main
+
+    screen, out = _Terminal(), io.StringIO()
+    with contextlib.redirect_stderr(screen), contextlib.redirect_stdout(out):
+        assert main(["run", "hao_chen_2015", "--engine", "fem"]) == 0
+    assert "run fem" in screen.getvalue() and "3/3" in screen.getvalue()
+    assert "3/3" not in out.getvalue()

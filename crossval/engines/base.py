@@ -528,8 +528,9 @@ class Engine:
     def refinement_levels(self, scenario: Scenario, settings: dict) -> list[tuple[dict, float]]:
         """A reference solver's three systematically coarsened settings, finest (``settings``) first, each with its
         representative spacing relative to the finest (1, r21, r21 r32): mesh and step together. An engine whose
-        coarser levels leave the asymptotic range may return three levels finer than ``settings`` instead
-        (``crossval.uncertainty.run_uncertainty``: the run's distance from them plus their GCI)."""
+        coarser levels leave the asymptotic range may return two levels finer than ``settings`` and ``settings``
+        last instead, spacings relative to it (1 / (r21 r32), 1 / r32, 1): ``crossval.uncertainty.run_uncertainty``,
+        the run's distance from the finer levels plus their GCI."""
         raise CrossvalError(f"{self.name} is not a reference solver")
 
     def _run(self, scenario: Scenario, settings: dict) -> TimeHistory:  # pragma: no cover - protocol
