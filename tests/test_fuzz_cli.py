@@ -29,6 +29,8 @@ from crossval import cli, engines, scenario  # noqa: E402
 from crossval.engines import base  # noqa: E402
 from crossval.errors import ScenarioError  # noqa: E402
 
+from conftest import SLOW_ENGINES  # noqa: E402
+
 #: one generated command line may take this long (in-process runs of a cheap drop take ~0.1 s)
 EXAMPLE_BUDGET_S = 25
 #: every command line starts with these: a run of more steps / memory is refused (exit 2) instead of computed
@@ -47,7 +49,11 @@ VALUES = st.one_of(st.sampled_from(NUMBERS + GARBAGE), st.floats().map(repr), st
                    st.text(max_size=6))
 SCENARIO_KEYS = scenario.known_keys() + ["foo", "beam", "beam.", ".x", "beam.length.x", "engines", "engines.fem",
                                          "engines.fem.dt", "engines.nope.x", "tolerances", "tolerances.x.y", "name"]
-ENGINE_NAMES = engines.names() + ["nope", "", "FEM", "fem,fem"]
+#: the engines a generated line may run: all but those whose one drop costs seconds (conftest.SLOW_ENGINES: with
+#: compare's reference runs or run's uncertainty a line of them takes 20-60 s, past the budget of a line); what the
+#: command line does with an engine name is the same for every engine, and their own refusals are tested in their
+#: files. Their setting names stay among the keys drawn (refused by the engines that do not have them).
+ENGINE_NAMES = [n for n in engines.names() if n not in SLOW_ENGINES] + ["nope", "", "FEM", "fem,fem"]
 SETTING_KEYS = sorted({k for n in engines.names() for k in getattr(engines.get(n), "SETTINGS", {})}) + ["bogus", ""]
 SCENARIOS = ["hao_chen_2015"] * 12 + ["tip_mass_30g", "unilateral_baseline", "damped_drop", "shock_half_sine",
                                      "shock_half_sine", "nope", "../etc/passwd",
