@@ -317,8 +317,9 @@ SRS_HIGHEST_HZ = 1e6
 
 def cmd_srs(args) -> int:
     """``crossval srs``: the maximax shock response spectrum of one engine's drop."""
-    from .pipeline import SRS_CHANNELS, shock_channel
+    from .exec.progress import Progress
     from .filters import filter_history, filter_text
+    from .pipeline import SRS_CHANNELS, shock_channel
     from .shock import srs, srs_frequencies
 
     if args.channel not in SRS_CHANNELS:
@@ -333,7 +334,9 @@ def cmd_srs(args) -> int:
         raise CrossvalError(f"--low {args.low:g} Hz must be below --high {args.high:g} Hz")
     cfc = check_cfc(args.cfc)
     scn = _load(args)
-    outcome = engines.run_safely(args.engine, scn, _settings(args))
+    with Progress(1, 0, True, f"srs {args.engine}", "run") as bar:  # (terminal only)
+        outcome = engines.run_safely(args.engine, scn, _settings(args))
+        bar.update()
     if not outcome.ok:
         print(f"error: engine {args.engine} failed: {outcome.error}", file=sys.stderr)
         return 1
