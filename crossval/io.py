@@ -220,6 +220,53 @@ def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+# ---------------------------------------------------------------------------------------------- caches
+def trusted(path: Path) -> bool:
+    """Owned by this user and writable by nobody else (a cached library or its folder)."""
+    try:
+        info = path.stat()
+    except OSError:
+        return False
+    return info.st_uid == os.getuid() and not info.st_mode & 0o022
+
+
+def safe_folder(folder: Path) -> bool:
+    """``folder`` (symbolic links followed) is this user's and writable by nobody else, and so is the way to it:
+    every parent owned by this user or root and writable by nobody else, unless sticky (``/tmp``: another user may
+    add entries there but not rename or replace this user's)."""
+    try:
+        real = folder.resolve(strict=True)
+    except OSError:
+        return False
+    if not trusted(real):
+        return False
+    for parent in real.parents:
+        try:
+            info = parent.stat()
+        except OSError:
+            return False
+        if info.st_uid not in (os.getuid(), 0) or (info.st_mode & 0o022 and not info.st_mode & stat.S_ISVTX):
+            return False
+    return True
+
+
+def user_cache_folder() -> Path | None:
+    """The per-user cache folder (``$XDG_CACHE_HOME/crossval``, an absolute ``XDG_CACHE_HOME`` only, as the XDG
+    spec asks; else ``~/.cache/crossval``), made with mode 0700, or None where it cannot be made or trusted
+    (:func:`safe_folder`): a cache then holds nothing (the compiled MuJoCo callback is built in a private temporary
+    folder per process, the result cache is off)."""
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    root = Path(base) if base and os.path.isabs(base) else Path.home() / ".cache"
+    folder = root / "crossval"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        if folder.stat().st_uid == os.getuid():
+            os.chmod(folder, 0o700)
+    except OSError:
+        return None
+    return folder if safe_folder(folder) else None
+
+
 # ---------------------------------------------------------------------------------------------- locks
 
 class Busy(Exception):

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from crossval.engines.mujoco import common
+from crossval.io import safe_folder
 
 pytestmark = pytest.mark.skipif(common.mujoco is None, reason="mujoco is not installed")
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
@@ -68,7 +69,7 @@ def test_an_untrusted_cache_builds_in_a_private_folder(tmp_path, monkeypatch):
     _fresh(monkeypatch)
     assert common._c_callback() is not None
     library = Path(common._library_path())
-    assert shared not in library.parents and common._safe_folder(library.parent)
+    assert shared not in library.parents and safe_folder(library.parent)
     assert not list((shared / "crossval").glob("*.so"))  # nothing built where others could replace it
 
 

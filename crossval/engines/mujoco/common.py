@@ -37,7 +37,6 @@ import hashlib
 import math
 import os
 import shutil
-import stat
 import subprocess
 import tempfile
 import threading
@@ -47,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import EngineFailure, SettingsError, UnsupportedScenario
+from ...io import trusted as _trusted, user_cache_folder as _cache_folder
 from ...scenario import Scenario
 from ..base import Engine, main_body_factor, pulse_push, slide_force
 
@@ -245,51 +245,6 @@ def c_callback_unavailable() -> str:
     """Why the compiled callback cannot be used here ("" if it can)."""
     _c_callback()
     return "" if isinstance(_C_CALLBACK[0], tuple) else _C_CALLBACK[0]
-
-
-def _trusted(path: Path) -> bool:
-    """Owned by this user and writable by nobody else (a cached library or its folder)."""
-    try:
-        info = path.stat()
-    except OSError:
-        return False
-    return info.st_uid == os.getuid() and not info.st_mode & 0o022
-
-
-def _safe_folder(folder: Path) -> bool:
-    """``folder`` (symbolic links followed) is this user's and writable by nobody else, and so is the way to it:
-    every parent owned by this user or root and writable by nobody else, unless sticky (``/tmp``: another user may
-    add entries there but not rename or replace this user's)."""
-    try:
-        real = folder.resolve(strict=True)
-    except OSError:
-        return False
-    if not _trusted(real):
-        return False
-    for parent in real.parents:
-        try:
-            info = parent.stat()
-        except OSError:
-            return False
-        if info.st_uid not in (os.getuid(), 0) or (info.st_mode & 0o022 and not info.st_mode & stat.S_ISVTX):
-            return False
-    return True
-
-
-def _cache_folder() -> Path | None:
-    """The per-user cache folder (``$XDG_CACHE_HOME/crossval``, an absolute ``XDG_CACHE_HOME`` only, as the XDG
-    spec asks; else ``~/.cache/crossval``), made with mode 0700, or None where it cannot be made or trusted
-    (:func:`_safe_folder`): the callback is then built in a private temporary folder, per process."""
-    base = os.environ.get("XDG_CACHE_HOME", "")
-    root = Path(base) if base and os.path.isabs(base) else Path.home() / ".cache"
-    folder = root / "crossval"
-    try:
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        if folder.stat().st_uid == os.getuid():
-            os.chmod(folder, 0o700)
-    except OSError:
-        return None
-    return folder if _safe_folder(folder) else None
 
 
 def _private_folder() -> Path:
