@@ -24,7 +24,7 @@ default_to_one_blas_thread()  # before numpy loads; a user's own setting wins (m
 
 from pathlib import Path  # noqa: E402
 
-from . import __version__, engines, output, scenario as scenario_mod  # noqa: E402
+from . import __version__, cache, engines, output, scenario as scenario_mod  # noqa: E402
 from .errors import CrossvalError, ScenarioErrors, one_line  # noqa: E402
 from .filters import check_cfc  # noqa: E402
 from .io import OutputFailure, check_writable  # noqa: E402
@@ -57,11 +57,14 @@ def _global_options(parser, after: bool = False) -> None:
                         help="refuse a run of more time steps than this (default 2e7)")
     parser.add_argument("--max-memory", type=float, default=None, metavar="GIB", dest="max_memory" + suffix,
                         help="refuse a run that would need more memory than this [GiB] (default 4)")
+    parser.add_argument("--no-cache", action="store_true", dest="no_cache" + suffix,
+                        help="compute every run afresh: neither read nor keep the result cache (see crossval cache)")
 
 
 def _merge_global_options(args) -> None:
     """``--models`` given before and after the command's name both count; a limit given after wins."""
     args.models = (args.models or []) + (getattr(args, "models_after", None) or []) or None
+    args.no_cache = args.no_cache or getattr(args, "no_cache_after", False)
     for name in ("max_steps", "max_memory"):
         after = getattr(args, name + "_after", None)
         if after is not None:
@@ -887,6 +890,10 @@ def build_parser() -> argparse.ArgumentParser:
     json_arg(p, "the study")
     p.set_defaults(func=cmd_converge)
 
+    p = sub.add_parser("cache", help="the result cache: where it is and its size (info), or empty it (clear)")
+    p.add_argument("action", choices=("info", "clear"), help="info: folder, entries, size; clear: remove them all")
+    p.set_defaults(func=cmd_cache)
+
     p = sub.add_parser("scales", help="every engine at its defaults on the paper's drop rescaled 0.01x and 100x in "
                                       "stiffness, length and mass (issue 12)")
     p.add_argument("--engines", default=None, help="comma-separated (default: every available engine)")
@@ -1010,6 +1017,8 @@ def main(argv: list[str] | None = None) -> int:
     from .engines.base import LIMITS, set_limits
 
     limits = dict(LIMITS)  # this command's limits end with it (main called again in one process starts afresh)
+    cache_setting = os.environ.get(cache.ENV)  # and so does its use of the result cache
+    os.environ[cache.ENV] = _cache_use(args, cache_setting)
     try:
         scenario_mod.set_user_dirs(args.models)
         set_limits(args.max_steps, None if args.max_memory is None else args.max_memory * 2**30)
@@ -1047,9 +1056,42 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         LIMITS.update(limits)
+        if cache_setting is None:
+            os.environ.pop(cache.ENV, None)
+        else:
+            os.environ[cache.ENV] = cache_setting
         for sig, handler in previous.items():
             if handler is not None:  # None: a handler set outside Python, left alone
                 signal.signal(sig, handler)
+
+
+def _cache_use(args, setting: str | None) -> str:
+    """The result cache of this command (``crossval.cache``): off with ``--no-cache``, for the commands that check
+    or time what the code computes (``all --check``, ``baseline``, ``bench``), and where the environment says off;
+    else the environment's folder, or the user's cache folder."""
+    fresh = args.func in (cmd_baseline, cmd_bench) or (args.func is cmd_all and args.check)
+    if args.no_cache or fresh:
+        return "off"
+    return setting if setting is not None else "auto"
+
+
+def cmd_cache(args) -> int:
+    """``crossval cache info|clear``: where the result cache is, its size; or empty it."""
+    where = cache.folder()
+    if where is None:
+        why = ("off (--no-cache, or CROSSVAL_RESULT_CACHE=off)" if os.environ.get(cache.ENV) in ("off", "", "0")
+               else "none: no folder this user owns that no one else can write; every run is computed afresh")
+        print(f"result cache: {why}")
+        return 0
+    if args.action == "clear":
+        count, size = cache.clear()
+        print(f"result cache {where}: removed {count} entries ({size / 2**20:.1f} MiB)")
+        return 0
+    entries = list(where.glob("*.npz"))
+    size = sum(p.stat().st_size for p in entries if p.exists())
+    print(f"result cache {where}: {len(entries)} entries, {size / 2**20:.1f} MiB (at most "
+          f"{cache.MAX_BYTES / 2**30:g} GiB: the entries used longest ago go first)")
+    return 0
 
 
 def _quiet_stdout() -> None:

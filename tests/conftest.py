@@ -1,6 +1,7 @@
 import contextlib
 import functools
 import io
+import os
 import subprocess
 
 import pytest
@@ -62,3 +63,8 @@ def cli(*args: str) -> subprocess.CompletedProcess:
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = main(list(args))
     return subprocess.CompletedProcess(["crossval", *args], code, out.getvalue(), err.getvalue())
+
+
+# every run of the tests is computed afresh (a test checks what the code computes, under whichever BLAS kernel):
+# the result cache stays off unless a test turns it on for itself (tests/test_result_cache.py)
+os.environ["CROSSVAL_RESULT_CACHE"] = "off"

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -455,6 +456,11 @@ class Engine:
         if not ok:
             raise UnsupportedScenario(reason)
         settings = self.resolve_settings(scenario, overrides)
+        entry = _cache_key(self, scenario, settings)
+        if entry is not None:
+            kept = _cached(entry, scenario)
+            if kept is not None:
+                return kept
         start = time.perf_counter()
         result = self._run(scenario, settings)
         wall = time.perf_counter() - start
@@ -463,8 +469,11 @@ class Engine:
         missing = set(self.CAPABILITIES.channels) - set(result.channels)
         if missing:
             raise EngineFailure(f"{self.name}: declared channels {sorted(missing)} missing from its result")
-        return dataclasses.replace(result, settings={**settings, **result.settings},
-                                   versions={**self.versions(), **result.versions}, wall_time_s=wall)
+        final = dataclasses.replace(result, settings={**settings, **result.settings},
+                                    versions={**self.versions(), **result.versions}, wall_time_s=wall)
+        if entry is not None:
+            _keep(entry, final)
+        return final
 
     # ------------------------------------------------------------------------------------------ batches
     def batchable(self, settings: Mapping[str, Any]) -> bool:
@@ -538,6 +547,47 @@ class Engine:
 
     def _modes(self, scenario: Scenario, settings: dict, count: int) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+
+# ---------------------------------------------------------------------------------------------- result cache
+def _cache_key(engine: Engine, scenario: Scenario, settings: Mapping[str, Any]) -> str | None:
+    """The result cache's key of this run (``crossval.cache``), or None: no cache in use, or settings that do not
+    survive JSON (then the run is not kept)."""
+    from .. import cache
+    from ..scenario import canonical_json, content
+
+    if cache.folder() is None:
+        return None
+    return cache.key(canonical_json({"engine": engine.name, "scenario": content(scenario),
+                                     "settings": dict(settings), "versions": engine.versions()}))
+
+
+def _keep(entry: str, result: TimeHistory) -> None:
+    """Keep ``result`` under ``entry``, if all of it reads back as it is (plain JSON settings, no profiles)."""
+    from .. import cache
+
+    meta = {"engine": result.engine, "settings": dict(result.settings), "versions": dict(result.versions),
+            "wall_time_s": result.wall_time_s, "notes": list(result.notes)}
+    if result.profiles is not None or json.loads(json.dumps(jsonable(meta))) != meta:
+        return
+    cache.store(entry, {"time": result.time, **{f"channel:{k}": v for k, v in result.channels.items()}}, meta)
+
+
+def _cached(entry: str, scenario: Scenario) -> TimeHistory | None:
+    """The kept run of ``entry`` as this scenario's history, or None."""
+    from .. import cache
+
+    found = cache.load(entry)
+    if found is None:
+        return None
+    arrays, meta = found
+    try:
+        channels = {name.split(":", 1)[1]: values for name, values in arrays.items() if name.startswith("channel:")}
+        return TimeHistory(time=arrays["time"], channels=channels, engine=meta["engine"], scenario=scenario.name,
+                           settings=meta["settings"], versions=meta["versions"], wall_time_s=meta["wall_time_s"],
+                           notes=tuple(meta["notes"]))
+    except (KeyError, ValueError, TypeError):  # an entry of another layout: recomputed
+        return None
 
 
 def one_by_one(engine: Engine, scenarios: Sequence[Scenario], settings: Mapping[str, Any] | None = None,
