@@ -240,7 +240,8 @@ def _check(argv, code, out, err) -> None:
     if code == 2:
         lines = [line for line in err.splitlines() if line.strip()]
         errors = [line for line in lines if line.startswith("error:")]
-        assert len(errors) == 1 and lines[-1] == errors[0], f"exit 2 without a one-line error; {shown}"
+        # one line per mistake (a scenario's every mistake at once), together at the end
+        assert errors and lines[-len(errors):] == errors, f"exit 2 without one error line a mistake; {shown}"
 
 
 @contextlib.contextmanager
