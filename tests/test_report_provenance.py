@@ -76,6 +76,21 @@ def test_the_check_catches_a_changed_verdict_and_a_stale_page(reports, capsys):
         index.write_text(page)
 
 
+def test_the_check_catches_a_changed_reference_uncertainty(reports, capsys):
+    """u_num is a figure of the reports too: a 1 % change of fem's on one channel is one difference."""
+    path = reports / "results.json"
+    original = path.read_text()
+    try:
+        document = json.loads(original)
+        document["scenarios"]["hao_chen_2015"]["uncertainty"]["fem"]["tip_rel_acc"] *= 1.01
+        path.write_text(json.dumps(document))
+        assert cli.main(["all", "--check", "--reports", str(reports)]) == 1
+        out = capsys.readouterr().out
+        assert "DIFFERS hao_chen_2015 fem tip_rel_acc: u_num" in out and "1 difference(s)" in out, out
+    finally:
+        path.write_text(original)
+
+
 def test_the_check_without_committed_results_is_a_one_line_error(tmp_path, capsys):
     assert cli.main(["all", "--check", "--reports", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -84,6 +84,12 @@ def _peak_band(engine: str, channel: str) -> float:
     return 2.0 * tol.abs_frac + tol.rel if tol else 0.0
 
 
+#: how far a reference's u_num may move between the committed reports and a fresh run, relative to itself: u is
+#: made of differences between peaks (a GCI), so round-off of 1e-13 in the peaks moves it by ~1e-8 of itself; a
+#: change of how it is computed moves it by percents
+UNCERTAINTY_BAND = 1e-3
+
+
 def differences(committed: dict, fresh: dict) -> list[str]:
     """One line per figure or verdict of ``committed`` that a fresh run does not reproduce (empty: they agree)."""
     out = []
@@ -133,6 +139,20 @@ def differences(committed: dict, fresh: dict) -> list[str]:
                 if (ea is None) != (eb is None) or (ea is not None and abs(eb - ea) > band[channel]):
                     out.append(f"{name} {engine} {channel}: peak error {ea} in the reports, {eb} now "
                                f"(allowed {band[channel]:.2g})")
+        for engine in sorted(set(old.get("uncertainty", {})) | set(new.get("uncertainty", {}))):
+            ua, ub = old.get("uncertainty", {}).get(engine), new.get("uncertainty", {}).get(engine)
+            if (ua is None) != (ub is None):
+                out.append(f"{name} {engine}: u_num {'absent' if ua is None else 'given'} in the reports, "
+                           f"{'absent' if ub is None else 'given'} now")
+                continue
+            for channel, va in (ua or {}).items():
+                vb = ub.get(channel)
+                if va is None or vb is None:
+                    if va != vb:
+                        out.append(f"{name} {engine} {channel}: u_num {va} in the reports, {vb} now")
+                elif abs(vb - va) > UNCERTAINTY_BAND * abs(va):
+                    out.append(f"{name} {engine} {channel}: u_num {va:.6g} in the reports, {vb:.6g} now "
+                               f"(allowed relative {UNCERTAINTY_BAND:g})")
         if old["missing_verdicts"] != new["missing_verdicts"]:
             out.append(f"{name}: missing verdicts {old['missing_verdicts']} in the reports, "
                        f"{new['missing_verdicts']} now")
