@@ -370,8 +370,12 @@ def _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, 
 
             runset.studies = studies.quick_studies(loaded, runnable, runset, log=log, workers=workers)
     except KeyboardInterrupt:
+        from . import cache
+
+        resume = ("the drops that finished are kept in the result cache, so it resumes from them"
+                  if cache.folder() is not None else "it starts afresh: the result cache is off")
         log(f"interrupted before anything was written: {reports}/ is as it was; run the same command again "
-            "(it starts afresh)" if not check else "interrupted: nothing was compared")
+            f"({resume})" if not check else "interrupted: nothing was compared")
         raise
     try:
         written = report.write_reports(runset, reports)

@@ -46,6 +46,10 @@ def test_a_kept_run_reads_back_bit_for_bit_without_computing(cached):
     second = engines.get("fem").run(scn)
     assert calls == ["hao_chen_2015"] and len(list(folder.glob("*.npz"))) == 1
     _same(first, second)
+    profiled = [engines.get("fem").run(scn, {"profile_every": 20}) for _ in range(2)]  # along-beam profiles too
+    assert len(calls) == 2 and profiled[1].profiles is not None
+    for name in ("x", "time", "rel_disp", "rel_acc", "stress"):
+        assert np.array_equal(getattr(profiled[0].profiles, name), getattr(profiled[1].profiles, name)), name
 
 
 def test_what_decides_the_numbers_is_the_key(cached):
@@ -120,3 +124,21 @@ def test_the_size_bound_removes_the_entries_used_longest_ago(cached):
         os.utime(path, (1e9 + age, 1e9 + age))
     cache._trim(folder, limit=sum(p.stat().st_size for p in entries[1:]))
     assert not entries[0].exists() and all(p.exists() for p in entries[1:])
+
+
+def test_all_run_again_reads_its_drops_back_and_writes_the_same_results(cached, tmp_path):
+    """What an interrupted or repeated ``all`` resumes from: the second run computes no drop, and its results.json
+    says what the first one's does (peaks, verdicts, u_num: ``all --check`` finds no difference)."""
+    folder, calls = cached
+    first, second = tmp_path / "first", tmp_path / "second"
+    argv = ["all", "--quick", "--scenario", "hao_chen_2015", "--engines", "fem,ifdm", "--workers", "1"]
+    assert cli(*argv, "--reports", str(first)).returncode == 0
+    computed = len(calls)
+    assert computed >= 3  # the drop and its two coarser levels of u_num at least
+    assert cli(*argv, "--reports", str(second)).returncode == 0
+    assert len(calls) == computed
+    proc = cli("all", "--check", "--reports", str(first), "--workers", "1")
+    assert proc.returncode == 0 and "0 difference(s)" in proc.stdout
+    assert len(calls) > computed  # --check computed afresh
+    assert (first / "results.json").read_text().count('"verdict"') == (second / "results.json").read_text().count(
+        '"verdict"')

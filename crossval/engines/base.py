@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import CrossvalError, EngineFailure, SettingsError, UnsupportedScenario
 from ..metrics import Tolerance, lift_off_time
-from ..result import CHANNELS, TimeHistory, jsonable
+from ..result import CHANNELS, Profiles, TimeHistory, jsonable
 from ..scenario import Scenario
 from ..shock import half_sine
 
@@ -563,14 +563,18 @@ def _cache_key(engine: Engine, scenario: Scenario, settings: Mapping[str, Any]) 
 
 
 def _keep(entry: str, result: TimeHistory) -> None:
-    """Keep ``result`` under ``entry``, if all of it reads back as it is (plain JSON settings, no profiles)."""
+    """Keep ``result`` under ``entry``, if all of it reads back as it is (plain JSON settings)."""
     from .. import cache
 
     meta = {"engine": result.engine, "settings": dict(result.settings), "versions": dict(result.versions),
             "wall_time_s": result.wall_time_s, "notes": list(result.notes)}
-    if result.profiles is not None or json.loads(json.dumps(jsonable(meta))) != meta:
+    if json.loads(json.dumps(jsonable(meta))) != meta:
         return
-    cache.store(entry, {"time": result.time, **{f"channel:{k}": v for k, v in result.channels.items()}}, meta)
+    arrays = {"time": result.time, **{f"channel:{k}": v for k, v in result.channels.items()}}
+    if result.profiles is not None:
+        arrays.update({f"profile:{f.name}": getattr(result.profiles, f.name)
+                       for f in dataclasses.fields(result.profiles)})
+    cache.store(entry, arrays, meta)
 
 
 def _cached(entry: str, scenario: Scenario) -> TimeHistory | None:
@@ -583,9 +587,10 @@ def _cached(entry: str, scenario: Scenario) -> TimeHistory | None:
     arrays, meta = found
     try:
         channels = {name.split(":", 1)[1]: values for name, values in arrays.items() if name.startswith("channel:")}
+        profile = {name.split(":", 1)[1]: values for name, values in arrays.items() if name.startswith("profile:")}
         return TimeHistory(time=arrays["time"], channels=channels, engine=meta["engine"], scenario=scenario.name,
                            settings=meta["settings"], versions=meta["versions"], wall_time_s=meta["wall_time_s"],
-                           notes=tuple(meta["notes"]))
+                           notes=tuple(meta["notes"]), profiles=Profiles(**profile) if profile else None)
     except (KeyError, ValueError, TypeError):  # an entry of another layout: recomputed
         return None
 
