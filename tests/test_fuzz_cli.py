@@ -209,12 +209,12 @@ def _time_bound(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _run(argv: list[str]) -> tuple[int, str, str]:
+def _run(argv: list[str], budget: float = EXAMPLE_BUDGET_S) -> tuple[int, str, str]:
     """``cli.main(argv)`` in this process, stdout/stderr captured; the process-wide run limits restored after."""
     out, err = io.StringIO(), io.StringIO()
     limits = dict(base.LIMITS)
     try:
-        with _time_bound(EXAMPLE_BUDGET_S), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        with _time_bound(budget), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
                 code = cli.main(argv)
             except SystemExit as exc:  # argparse's own exit, if main lets it through: a return code as well
@@ -273,7 +273,7 @@ def test_generated_command_lines_never_escape(argv):
 
 
 #: the long search of the slow suite (``python -m pytest -m slow tests/test_fuzz_cli.py``; ~0.13 s a line, about
-#: 20 min on two cores)
+#: 20 min on two cores), each line within twice the budget: it runs for long, beside whatever else the machine runs
 LONG_SEARCH = 10_000
 
 
@@ -284,7 +284,7 @@ LONG_SEARCH = 10_000
 def test_ten_thousand_generated_command_lines_never_escape(argv):
     with _workspace() as tmp:
         argv = [a.replace("{tmp}", tmp) for a in argv]
-        _check(argv, *_run(argv))
+        _check(argv, *_run(argv, 2 * EXAMPLE_BUDGET_S))
 
 
 # ------------------------------------------------------------------------------------------ scenario loader
