@@ -27,7 +27,16 @@ def frequency_equation(b, mu):
 
 def analytic_frequencies(beam, count: int = 5) -> np.ndarray:
     """First ``count`` bending frequencies [Hz] from the exact frequency equation (PHYSICS.md)."""
-    mu = beam.tip_mass / beam.beam_mass
+    b = np.array(_frequency_roots(beam.tip_mass / beam.beam_mass, count))
+    omega = b**2 / beam.length**2 * math.sqrt(beam.bending_stiffness / beam.mass_per_length)
+    return omega / (2 * math.pi)
+
+
+@functools.lru_cache(maxsize=512)
+def _frequency_roots(mu: float, count: int) -> tuple[float, ...]:
+    """The first ``count`` roots b of :func:`frequency_equation` at the tip-mass ratio ``mu``, kept per (mu,
+    count): the search costs ~30 ms and one ``all`` asks it hundreds of times of a few beams (the plan checks, the
+    validity envelope, the calibrations)."""
     roots = []
     grid = np.linspace(1e-3, (count + 2) * math.pi, 4000 * (count + 2))
     values = np.array([frequency_equation(b, mu) for b in grid])
@@ -35,9 +44,7 @@ def analytic_frequencies(beam, count: int = 5) -> np.ndarray:
         roots.append(optimize.brentq(frequency_equation, grid[i], grid[i + 1], args=(mu,), xtol=1e-14))
         if len(roots) == count:
             break
-    b = np.array(roots)
-    omega = b**2 / beam.length**2 * math.sqrt(beam.bending_stiffness / beam.mass_per_length)
-    return omega / (2 * math.pi)
+    return tuple(roots)
 
 
 def fem_frequencies(beam, n_elements: int, count: int = 5) -> np.ndarray:
