@@ -34,12 +34,12 @@ def test_on_a_pipe_nothing_is_written(monkeypatch):
 
 
 def test_scales_counts_each_run_on_a_terminal_and_is_silent_with_no_progress(monkeypatch):
+    from crossval.studies.scales import scale_study, select_cases
+
     from conftest import cli
 
     screen = _Terminal()
     monkeypatch.setattr(sys, "stderr", screen)
-    from crossval.studies.scales import scale_study, select_cases
-
     scale_study(["fem"], select_cases("length x0.01"), progress=True)
     assert "scales" in screen.getvalue() and "1/1" in screen.getvalue()
     proc = cli("scales", "--engines", "fem", "--cases", "length x0.01", "--no-progress")
