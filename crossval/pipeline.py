@@ -378,7 +378,7 @@ def _run_all(reports_dir, scenarios, engine_names, strict, quick, workers, cfc, 
             f"({resume})" if not check else "interrupted: nothing was compared")
         raise
     try:
-        written = report.write_reports(runset, reports)
+        written = report.write_reports(runset, reports, workers)
         written.append(write_results(runset, reports))
     except KeyboardInterrupt:
         log(f"interrupted while writing {reports}/: each file there is whole, but some pages are this run's and "

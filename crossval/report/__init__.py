@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ..exec.pool import parallel_map
 from ..io import atomic_write_text
 from ..provenance import stamp
 from ..runtime import log
@@ -17,14 +18,17 @@ from .paper_page import paper_page
 from .scenario_page import scenario_page
 
 
-def write_reports(runset, folder: Path) -> list[Path]:
-    """Write index.md, one page per scenario, the paper-studies page and their figures; return the paths."""
+def write_reports(runset, folder: Path, workers: int = 1) -> list[Path]:
+    """Write index.md, one page per scenario, the paper-studies page and their figures; return the paths. The
+    scenario pages are drawn on ``workers`` processes (each page and its figures are its scenario's alone; most of
+    a report's time is matplotlib drawing them)."""
     folder = Path(folder)
     figures = folder / "figures"
     written = _export_models(runset, folder)  # first: the scenario pages link what was exported
     order = list(runset.engines)
-    for runs in runset.runs.values():
-        written += scenario_page(runs, folder, figures, runset.capabilities, order)
+    tasks = [(runs, folder, figures, runset.capabilities, order) for runs in runset.runs.values()]
+    for paths in parallel_map(_scenario_page_task, tasks, workers, progress="all: pages"):
+        written += paths
     written += paper_page(runset, folder, figures)
     if runset.studies:
         from .studies_page import write_studies_page
@@ -36,6 +40,11 @@ def write_reports(runset, folder: Path) -> list[Path]:
     written.append(index)
     _stamp_pages([p for p in written if p.suffix == ".md"])
     return written
+
+
+def _scenario_page_task(task) -> list[Path]:
+    """One scenario's page and figures (a worker's job)."""
+    return scenario_page(*task)
 
 
 def _stamp_pages(pages: list[Path]) -> None:
