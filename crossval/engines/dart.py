@@ -51,6 +51,17 @@ evaluation each step); against ``fem-nl`` only: cushion_e_1000 and unilateral_e_
 (15 s), large_deflection -0.10 / -0.056 / +0.083 %, tip_mass_10g -0.093 / -0.54 / +0.0006 % (12 s).  Against
 ``mujoco`` at the same step (1e-6 s, 6 links) the largest difference over the window is 1.2 % of the tip
 acceleration's peak (damped_drop), 0.14 % of the others': the two schemes' integration errors.
+
+What that damping costs the tip acceleration (measured against ``chain-exact``, default step): the second bending
+mode's numerical decay over the window, ``omega_2^2 h t / 2`` at the peak's time ``t``, is 0.5-1.2 on every drop
+measured, so DART's step removes nearly all of mode 2's part of the tip acceleration, and its error on that peak is
+about mode 2's share of it: hao_chen_2015 -0.23 % (decay 1.09), tip_mass_10g -0.67 % (1.21), and on products
+outside ``models/`` (tests/test_held_out.py) a steel rod, one-way, -1.32 % (0.52; -0.75 % and -0.41 % at a half and a
+quarter of the step: first order), the same on a 20 kg body -2.16 % (1.18), an aluminium tube with a 2 g tip mass
+-2.04 % (0.70).  Keeping mode 2 within 0.3 % there asks ``omega_2^2 h T / 2 <= 0.15``, a step 15-30 times below
+the default (a 100-180 s drop): the default keeps its cost and its claim on the shipped scenarios, and the three
+products are its known breaks (tests/test_held_out.py ``KNOWN_BROKEN``); at a user's 1 % requirement the
+verdict there is "fail", which is the answer.
 """
 
 from __future__ import annotations
