@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import json
 import math
 import os
 import signal
@@ -296,12 +297,67 @@ def cmd_reliability(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .studies import sweep_cli
+    """``crossval sweep``: one engine over a grid of overrides; prints peak root stress per case.
 
-    return sweep_cli(args.scenario, args.engine, args.grid, overrides=_overrides(args.set),
-                     settings=_settings(args), executor=args.executor, workers=args.workers,
-                     scheduler=args.scheduler, store=args.store, progress=not args.no_progress, csv=args.csv,
-                     batch=not args.no_batch, as_json=args.json)
+    Exit 2 (CrossvalError) for bad input, found before any worker starts: the grid and every case
+    (``studies.sweeps.plan_sweep``), the executor options (``--scheduler`` only with dask), the output locations
+    (``--store``, ``--csv``), a store in use by another sweep. Exit 1 when a case failed, the engine is
+    unavailable, or an output could not be written during the run (one line saying what was kept).
+    """
+    from .exec import check as check_executor
+    from .io import atomic_write_text
+    from .studies.sweeps import STORE_RECORD_BYTES, case_label, plan_sweep, run_sweep
+
+    check_executor(args.executor, args.workers, args.scheduler)
+    if args.store is not None:  # a file past ``ulimit -f`` (no room for one record) is refused too; a store that
+        # fills up during the run keeps its whole records and says so (exit 1), and a rerun resumes
+        check_writable(args.store, "--store", kind="append", size=STORE_RECORD_BYTES)
+    if args.csv is not None:
+        check_writable(args.csv, "--csv")
+    cases = plan_sweep(args.scenario, args.engine, args.grid, _overrides(args.set), _settings(args))
+    ok, reason = engines.get(args.engine).availability()
+    if not ok:
+        print(f"error: engine {args.engine} is not available: {one_line(reason)}", file=sys.stderr)
+        return 1
+    try:
+        result = run_sweep(cases, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+                           store=args.store, progress=not args.no_progress, batch=not args.no_batch)
+    except OutputFailure as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    keys = list(dict.fromkeys(k for c in cases for k in c.overrides))
+    lines = [",".join(keys + ["root_stress_peak_Pa", "tip_rel_disp_peak_m", "tip_rel_acc_peak_m_s2", "wall_time_s",
+                              "error"])]
+    tasks = (f" ({result.tasks} tasks on {min(result.slots, result.tasks)} workers, task overhead "
+             f"{100 * result.task_overhead:.1f} %)") if result.tasks else ""
+    say = log if args.json else print  # with --json, stdout carries the document only
+    say(f"{len(cases)} cases of {args.scenario} on {args.engine} ({args.executor}): ran {result.ran}, from the "
+        f"store {result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s{tasks}")
+    for case, record in zip(cases, result.records):
+        values = [case.overrides.get(k, "") for k in keys]
+        peaks = [record["peaks"].get(c, [math.nan])[0] for c in ("root_stress", "tip_rel_disp", "tip_rel_acc")]
+        lines.append(",".join(map(str, values + peaks + [record["wall_time_s"], json.dumps(record["error"])])))
+        if not args.json:
+            status = f"FAILED: {record['error']}" if record["error"] else f"root stress {abs(peaks[0]) / 1e6:9.3f} MPa"
+            print(f"  {case_label(case.overrides)}: {status}")
+    if args.json:
+        output.emit("sweep", {
+            "scenario": args.scenario, "engine": args.engine, "executor": args.executor, "ran": result.ran,
+            "resumed": result.resumed, "failed": len(result.failed), "wall_time_s": result.wall_time_s,
+            "cases": [{"overrides": case.overrides, "settings_used": record.get("settings_used", {}),
+                       "peaks": {c: {"value": v[0], "abs": abs(v[0]), "time": v[1]}
+                                 for c, v in record["peaks"].items()},
+                       "wall_time_s": record["wall_time_s"], "error": record["error"]}
+                      for case, record in zip(cases, result.records)]})
+    if args.csv:
+        try:
+            atomic_write_text(args.csv, "\n".join(lines) + "\n")
+        except OutputFailure as exc:
+            kept = (f"the {len(result.records)} records are kept in --store {args.store}" if args.store
+                    else "no --store was given")
+            print(f"error: {exc}; {kept}", file=sys.stderr)
+            return 1
+    return 1 if result.failed else 0
 
 
 def cmd_compare(args) -> int:

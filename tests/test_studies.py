@@ -220,14 +220,17 @@ def test_sweep_benchmark_scales_with_workers(capsys):
     assert "scaling ratio" in capsys.readouterr().out
 
 
-def test_sweep_cli_runs_a_grid_and_writes_csv(tmp_path, capsys):
+def test_sweep_command_runs_a_grid_and_writes_csv(tmp_path):
+    from conftest import cli
+
     assert studies.parse_grid(["drop.height=0.5:1.5:3", "cushion.contact=bilateral,unilateral"])[1] == {
         "drop.height": 0.5, "cushion.contact": "unilateral"}
     csv = tmp_path / "sweep.csv"
-    code = studies.sweep_cli("hao_chen_2015", "fem", ["drop.height=0.5,1.0"], settings=CHEAP_FEM, workers=1,
-                             progress=False, csv=csv)
-    assert code == 0 and "2 cases" in capsys.readouterr().out
+    proc = cli("sweep", "hao_chen_2015", "--grid", "drop.height=0.5,1.0", "--workers", "1", "--no-progress",
+               "--csv", str(csv), *[f"--opt={k}={v}" for k, v in CHEAP_FEM.items()])
+    assert proc.returncode == 0 and "2 cases" in proc.stdout, proc.stderr
     assert len(csv.read_text().splitlines()) == 3
+    assert len(studies.plan_sweep("hao_chen_2015", "fem", ["drop.height=0.5:1.5:3"], settings=CHEAP_FEM)) == 3
     with pytest.raises(CrossvalError, match="--grid"):
         studies.parse_grid(["drop.height"])
 

@@ -36,8 +36,8 @@ from .envelope import ENVELOPE, QUICK_ENVELOPE, EnvelopeStudy, envelope_scenario
 from .design import (CRITICAL_BRACKETS, CriticalValue, DamageMap, critical_value, critical_values, damage_map,
                      peak_root_stress)
 from .physical_drop import PHYSICAL_DROP, PhysicalDropStudy, physical_drop_study
-from .sweeps import (SweepCase, SweepResult, load_store, parse_grid, run_case, run_sweep, sweep_benchmark,
-                     sweep_cli)
+from .sweeps import (SweepCase, SweepResult, load_store, parse_grid, plan_sweep, run_case, run_sweep,
+                     sweep_benchmark)
 
 
 QUICK_HEIGHTS = (0.3, 0.6, 1.0, 1.5, 2.0, 2.5)
@@ -248,7 +248,7 @@ __all__ = [
     "THRESHOLDS", "BISECTION_XTOL", "Reference", "reference_solution", "LadderPoint", "ObservedOrder",
     "ConvergenceStudy", "convergence_study", "observed_orders", "recommend", "pareto_front", "CriticalValue",
     "critical_value", "critical_values", "DamageMap", "damage_map", "PhysicalDropStudy", "physical_drop_study",
-    "SweepCase", "SweepResult", "run_case", "run_sweep", "load_store", "parse_grid", "sweep_cli", "sweep_benchmark",
+    "SweepCase", "SweepResult", "run_case", "run_sweep", "load_store", "parse_grid", "plan_sweep", "sweep_benchmark",
     "quick_studies", "generic_ladder", "ladder_for", "peak_root_stress", "ENVELOPE", "EnvelopeStudy",
     "envelope_study", "DamageBoundary", "BoundaryPoint", "damage_boundary", "CushionCheck", "cushion_check",
     "user_scenarios", "user_envelopes",

@@ -15,15 +15,14 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .. import engines, output, scenario as scenario_mod
-from ..errors import CrossvalError, one_line
-from ..exec import Executor, check as check_executor
+from .. import engines, scenario as scenario_mod
+from ..errors import CrossvalError
+from ..exec import Executor
 from ..exec.cluster import dask_worker_config
 from ..exec.plan import task_size
 from ..exec.pool import sigterm_as_interrupt
 from ..exec.progress import Progress
 from ..exec.store import JsonlStore
-from ..io import OutputFailure, atomic_write_text, check_writable
 from ..metrics import lift_off_time
 from ..result import jsonable
 from ..runtime import log, one_blas_thread_for_children
@@ -650,72 +649,24 @@ def _corners(axes: Sequence[tuple[str, list]], limit: int = FULL_SETTINGS_CHECK)
     return out
 
 
-def sweep_cli(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence[str] = (),
-              overrides: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None,
-              executor: str = "local", workers: int | None = None, scheduler: str | None = None, store=None,
-              progress: bool = True, csv=None, batch: bool = True, as_json: bool = False) -> int:
-    """``crossval sweep``: one engine over a grid of overrides; prints peak root stress per case.
-
-    Exit 2 (CrossvalError) for bad input, found before any worker starts: the grid (COUNT >= 1, a key once), every
-    case's scenario, the engine and its settings (:func:`check_cases`), the executor options (``--scheduler``
-    only with dask), the output locations (``--store``, ``--csv``), a store in use by another sweep. Exit 1 when
-    a case failed, the engine is unavailable, or an output could not be written during the run (one line saying
-    what was kept).
-    """
+def plan_sweep(scenario_name: str, engine: str = REFERENCE_ENGINE, grid: Sequence[str] = (),
+               overrides: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None
+               ) -> list[SweepCase]:
+    """The cases of a sweep of ``engine`` over ``grid`` (``KEY=START:STOP:COUNT`` or ``KEY=V1,V2`` per axis), each
+    checked before any worker starts (CrossvalError, exit 2, naming the case): the scenario, the grid (COUNT >= 1,
+    a key once), every case's overrides, the engine and its settings (:func:`check_cases`)."""
     scenario_mod.scenario_path(scenario_name)  # an unknown scenario is a usage error, before any worker starts
-    check_executor(executor, workers, scheduler)
-    if store is not None:  # a file past ``ulimit -f`` (no room for one record) is refused too; a store that
-        # fills up during the run keeps its whole records and says so (exit 1), and a rerun resumes
-        check_writable(store, "--store", kind="append", size=STORE_RECORD_BYTES)
-    if csv is not None:
-        check_writable(csv, "--csv")
     axes = _grid_axes(grid)
     points = _product(axes)
     cases = [SweepCase(scenario_name, {**(overrides or {}), **point}, engine, dict(settings or {}))
              for point in points]
     check_cases(cases, points, _corners(axes))
-    ok, reason = engines.get(engine).availability()
-    if not ok:
-        print(f"error: engine {engine} is not available: {one_line(reason)}", file=sys.stderr)
-        return 1
-    try:
-        result = run_sweep(cases, executor=executor, workers=workers, scheduler=scheduler, store=store,
-                           progress=progress, batch=batch)
-    except OutputFailure as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    keys = list(dict.fromkeys(k for c in cases for k in c.overrides))
-    lines = [",".join(keys + ["root_stress_peak_Pa", "tip_rel_disp_peak_m", "tip_rel_acc_peak_m_s2", "wall_time_s",
-                              "error"])]
-    tasks = (f" ({result.tasks} tasks on {min(result.slots, result.tasks)} workers, task overhead "
-             f"{100 * result.task_overhead:.1f} %)") if result.tasks else ""
-    say = log if as_json else print  # with --json, stdout carries the document only
-    say(f"{len(cases)} cases of {scenario_name} on {engine} ({executor}): ran {result.ran}, from the store "
-        f"{result.resumed}, failed {len(result.failed)}, {result.wall_time_s:.1f} s{tasks}")
-    for case, record in zip(cases, result.records):
-        values = [case.overrides.get(k, "") for k in keys]
-        peaks = [record["peaks"].get(c, [math.nan])[0] for c in ("root_stress", "tip_rel_disp", "tip_rel_acc")]
-        lines.append(",".join(map(str, values + peaks + [record["wall_time_s"], json.dumps(record["error"])])))
-        if not as_json:
-            status = f"FAILED: {record['error']}" if record["error"] else f"root stress {abs(peaks[0]) / 1e6:9.3f} MPa"
-            print(f"  {_label(case.overrides)}: {status}")
-    if as_json:
-        output.emit("sweep", {
-            "scenario": scenario_name, "engine": engine, "executor": executor, "ran": result.ran,
-            "resumed": result.resumed, "failed": len(result.failed), "wall_time_s": result.wall_time_s,
-            "cases": [{"overrides": case.overrides, "settings_used": record.get("settings_used", {}),
-                       "peaks": {c: {"value": v[0], "abs": abs(v[0]), "time": v[1]}
-                                 for c, v in record["peaks"].items()},
-                       "wall_time_s": record["wall_time_s"], "error": record["error"]}
-                      for case, record in zip(cases, result.records)]})
-    if csv:
-        try:
-            atomic_write_text(csv, "\n".join(lines) + "\n")
-        except OutputFailure as exc:
-            kept = f"the {len(result.records)} records are kept in --store {store}" if store else "no --store was given"
-            print(f"error: {exc}; {kept}", file=sys.stderr)
-            return 1
-    return 1 if result.failed else 0
+    return cases
+
+
+def case_label(overrides: Mapping[str, Any]) -> str:
+    """``key=value, ...`` of a case's overrides, as the sweep's text output names it."""
+    return _label(overrides)
 
 
 def benchmark_cases(n_cases: int = 200, engine: str = REFERENCE_ENGINE) -> list[SweepCase]:
