@@ -287,13 +287,33 @@ def cmd_bench(args) -> int:
 
 
 def cmd_reliability(args) -> int:
-    from .studies.reliability import reliability_cli
+    """``crossval reliability SCENARIO --samples N``: the scenario's ``[uncertain]`` table, or ``--uncertain``'s;
+    prints the estimate and the inputs' importance, or with ``--json`` its JSON document instead, and with
+    ``--json-file`` writes that document to a file. The outputs are checked before anything runs (a folder, a
+    FIFO, a device, read-only, past ``ulimit -f``); a store filling up during the run keeps its samples, and a
+    rerun resumes."""
+    from .studies.reliability import reliability, reliability_inputs, store_bytes
 
-    return reliability_cli(args.scenario, args.samples, overrides=_overrides(args.set), uncertain=args.uncertain,
-                           engine=args.engine, seed=args.seed, method=args.method, workers=args.workers,
-                           store=args.store, progress=not args.no_progress, as_json=args.json,
-                           json_file=args.json_file,
-                           batch=not args.no_batch, settings=_settings(args))
+    scn, spec, samples, seed = reliability_inputs(args.scenario, args.samples, _overrides(args.set),
+                                                  args.uncertain, args.seed)
+    if args.store is not None:
+        check_writable(args.store, "--store", kind="append", size=store_bytes(samples))
+    if args.json_file is not None:
+        check_writable(args.json_file, "--json-file")
+    result = reliability(scn, spec, samples, engine=args.engine, seed=seed, batch=not args.no_batch,
+                         store=args.store, progress=not args.no_progress, method=args.method, workers=args.workers,
+                         settings=_settings(args))
+    if args.json:
+        output.emit("reliability", result.to_json())
+    else:
+        print(result.summary())
+        for key, value in result.importance.items():
+            rho = value["spearman"]
+            text = f"{rho:+.3f}" if math.isfinite(rho) else f"undefined ({value.get('undefined') or 'constant'})"
+            print(f"  {key}: Spearman {text}")
+    if args.json_file:
+        output.emit("reliability", result.to_json(), path=args.json_file)
+    return 0
 
 
 def cmd_sweep(args) -> int:

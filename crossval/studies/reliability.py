@@ -578,23 +578,12 @@ def uncertain_table_from_file(path) -> dict:
     return dict(table)
 
 
-def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, Any] | None = None,
-                    uncertain=None, engine: str = REFERENCE_ENGINE, seed: int = 0, method: str = "auto",
-                    workers: int = 1, store=None, progress: bool = True, as_json: bool = False, json_file=None,
-                    batch: bool = True, settings: Mapping[str, Any] | None = None) -> int:
-    """``crossval reliability SCENARIO --samples N``: the scenario's ``[uncertain]`` table, or ``uncertain`` (a
-    table, or a TOML file holding one); prints the estimate and the inputs' importance, or with ``as_json`` its JSON
-    document (:mod:`crossval.output`) instead, and with ``json_file`` writes that document to a file."""
-    from .. import output
-    from ..io import check_writable
-
+def reliability_inputs(scenario_name: str, samples: int, overrides: Mapping[str, Any] | None = None,
+                       uncertain=None, seed: int = 0):
+    """(scenario, parsed ``[uncertain]`` table, samples, seed) of a reliability study, each checked: the study's
+    size and seed, the scenario, and its ``[uncertain]`` table or ``uncertain`` (a table, or a TOML file holding
+    one)."""
     samples, seed = check_study_size(samples, seed)
-    if store is not None:  # the outputs before anything runs: a folder, a FIFO, a device, read-only, ulimit -f
-        # past ``ulimit -f``: no room for one chunk of records (a store filling up during the run keeps its
-        # samples, and a rerun resumes)
-        check_writable(store, "--store", kind="append", size=min(samples, EVAL_CHUNK) * SAMPLE_RECORD_BYTES)
-    if json_file is not None:
-        check_writable(json_file, "--json-file")
     scn = scenario_mod.load(scenario_name, overrides)
     if isinstance(uncertain, (str, Path)):
         uncertain = uncertain_table_from_file(uncertain)
@@ -603,20 +592,12 @@ def reliability_cli(scenario_name: str, samples: int, overrides: Mapping[str, An
         raise ScenarioError(f"scenario {scn.name}: no [uncertain] table (add one, or pass --uncertain FILE.toml)")
     spec = parse_uncertain(table)
     check_study_size(samples, seed, spec.dimension)
-    table = spec
-    result = reliability(scn, table, samples, engine=engine, seed=seed, batch=batch, store=store,
-                         progress=progress, method=method, workers=workers, settings=settings)
-    if as_json:
-        output.emit("reliability", result.to_json())
-    else:
-        print(result.summary())
-        for key, value in result.importance.items():
-            rho = value["spearman"]
-            text = f"{rho:+.3f}" if math.isfinite(rho) else f"undefined ({value.get('undefined') or 'constant'})"
-            print(f"  {key}: Spearman {text}")
-    if json_file:
-        output.emit("reliability", result.to_json(), path=json_file)
-    return 0
+    return scn, spec, samples, seed
+
+
+def store_bytes(samples: int) -> int:
+    """Room a reliability store needs for its first chunk of records (the check of ``--store`` up front)."""
+    return min(samples, EVAL_CHUNK) * SAMPLE_RECORD_BYTES
 
 
 #: the benchmark's uncertain drop height: P ~ 0.09 at fem's defaults on the baseline
@@ -665,4 +646,4 @@ def benchmark_reliability(samples: int = 100_000, workers: Sequence[int] = (1, 2
 
 __all__ = ["ReliabilityResult", "reliability",
            "design_point", "wilson_interval", "clopper_pearson_interval", "sample_scenarios", "check_samples",
-           "reliability_cli", "benchmark_reliability", "uncertain_table_from_file"]
+           "reliability_inputs", "store_bytes", "benchmark_reliability", "uncertain_table_from_file"]
