@@ -7,6 +7,7 @@ A benchmark prints figures; it asserts nothing. Each engine declares its target 
 from __future__ import annotations
 
 import statistics
+import sys
 
 from . import engines, scenario as scenario_mod
 from .engines import BenchmarkExtras
@@ -41,6 +42,35 @@ def run_bench(scenario_name: str = "hao_chen_2015", engine_names: str | None = N
         print(f"{name:14s} {statistics.median(walls):11.4f} {min(walls):9.4f} "
               f"{target if target else float('nan'):11.2f}  {figures}")
     print(f"comparator: ISO/TS 18571 rating of a 5000-sample pair at 10 kHz: {1e3 * time_iso_rating():.1f} ms")
+    return 0
+
+
+def batch_bench(members: int = 2048, repeats: int = 3) -> int:
+    """``crossval bench --batch``: the batched fem figures (``crossval.studies.batch.benchmark_batch``)."""
+    from .errors import CrossvalError
+    from .studies.batch import benchmark_batch
+
+    if members < 1 or repeats < 1:
+        raise CrossvalError("--batch: members and repeats must be >= 1")
+    benchmark_batch(members, repeats=repeats, out=sys.stdout)
+    return 0
+
+
+def rollout_bench(members: int = 16, repeats: int = 3, out=None) -> int:
+    """``crossval bench --rollout`` (and the tail of ``--batch``): the batched mujoco-native figures
+    (``crossval.engines.mujoco.rollout.benchmark_rollout``), or why there are none."""
+    from .errors import CrossvalError
+
+    out = sys.stdout if out is None else out
+    if members < 1 or repeats < 1:
+        raise CrossvalError("--rollout: members and repeats must be >= 1")
+    from .engines.mujoco import rollout  # (it guards its own import of mujoco: available() says why not)
+
+    ok, why = rollout.available()
+    if not ok:
+        print(f"batched mujoco-native (mujoco.rollout): unavailable: {why}", file=out)
+        return 0
+    rollout.benchmark_rollout(members, repeats=repeats, out=out)
     return 0
 
 

@@ -264,11 +264,10 @@ def cmd_all(args) -> int:
 
 def cmd_bench(args) -> int:
     if args.batch or args.rollout:
-        from .engines.mujoco.rollout import rollout_bench_cli
-        from .studies.batch import batch_bench_cli
+        from .bench import batch_bench, rollout_bench
 
         # --batch: the batched fem, then the batched mujoco-native (mujoco.rollout) lines; --rollout: those alone
-        return (batch_bench_cli(args.members) if args.batch else 0) or rollout_bench_cli(args.rollout_members)
+        return (batch_bench(args.members) if args.batch else 0) or rollout_bench(args.rollout_members)
     if args.reliability:
         from .studies.reliability import benchmark_reliability
 

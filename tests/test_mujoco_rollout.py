@@ -19,6 +19,7 @@ mujoco = pytest.importorskip("mujoco", reason="the mujoco package is not install
 pytest.importorskip("mujoco.rollout", reason="this mujoco has no mujoco.rollout: rollout tests skipped")
 
 from crossval import engines, scenario  # noqa: E402
+from crossval.bench import rollout_bench  # noqa: E402
 from crossval.engines.mujoco import rollout  # noqa: E402
 from crossval.errors import CrossvalError, SettingsError, UnsupportedScenario  # noqa: E402
 
@@ -115,7 +116,7 @@ def test_bad_input_is_one_line():
     with pytest.raises(CrossvalError, match="not a Scenario"):
         rollout.rollout_peaks(["hao_chen_2015"])
     with pytest.raises(CrossvalError, match="members and repeats"):
-        rollout.rollout_bench_cli(members=0)
+        rollout_bench(members=0)
     empty = rollout.rollout_peaks([])
     assert empty["value"].shape == (0, len(rollout.CHANNELS)) and empty["error"] == []
 

@@ -10,7 +10,6 @@ not stopping the others.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, Mapping, Sequence
 
@@ -18,7 +17,6 @@ import numpy as np
 
 from .. import engines, scenario as scenario_mod
 from ..engines.fem import auto_time_step
-from ..errors import CrossvalError
 from ..reference import fem as fem_ref
 from ..scenario import Scenario
 from .sweeps import SweepCase, run_case
@@ -141,12 +139,4 @@ def benchmark_batch(members: int = 2048, scenario_name: str = "hao_chen_2015", r
     return figures
 
 
-def batch_bench_cli(members: int = 2048, repeats: int = 3) -> int:
-    """``crossval bench --batch``: print the batched fem figures."""
-    if members < 1 or repeats < 1:
-        raise CrossvalError("--batch: members and repeats must be >= 1")
-    benchmark_batch(members, repeats=repeats, out=sys.stdout)
-    return 0
-
-
-__all__ = ["benchmark_batch", "batch_bench_cli", "case_scenarios", "run_cases_batch"]
+__all__ = ["benchmark_batch", "case_scenarios", "run_cases_batch"]

@@ -73,7 +73,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import sys
 import time
 from typing import Any, Mapping, Sequence
 
@@ -460,17 +459,4 @@ def benchmark_rollout(members: int = 16, scenario_name: str = "hao_chen_2015", r
     return figures
 
 
-def rollout_bench_cli(members: int = 16, repeats: int = 3, out=None) -> int:
-    """``crossval bench --rollout`` (and the tail of ``--batch``): print the rollout figures, or why there are none."""
-    out = sys.stdout if out is None else out
-    if members < 1 or repeats < 1:
-        raise CrossvalError("--rollout: members and repeats must be >= 1")
-    ok, why = available()
-    if not ok:
-        print(f"batched mujoco-native (mujoco.rollout): unavailable: {why}", file=out)
-        return 0
-    benchmark_rollout(members, repeats=repeats, out=out)
-    return 0
-
-
-__all__ = ["CHANNELS", "SCREEN_MARGIN", "available", "benchmark_rollout", "rollout_bench_cli", "rollout_peaks"]
+__all__ = ["CHANNELS", "SCREEN_MARGIN", "available", "benchmark_rollout", "rollout_peaks"]
