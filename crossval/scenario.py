@@ -405,9 +405,8 @@ _BOUNDS = {
     "main_body.mass": (1e-6, 1e8, "a packaged product between 1 mg and 100 000 t"),
     "beam.tip_mass": (0.0, 1e8, "a tip mass up to 100 000 t, like the main body"),
     # a drop of less than 1 um is no impact to speak of: the velocity sqrt(2 g H) is 4 mm/s, below the noise of
-    # any drop tester (there is no upper bound here: a drop that folds the beam is refused at run time, with the
-    # deflection it would cause, reference.limits.check_representable)
-    "drop.height": (1e-6, math.inf, "a drop height of at least 1 um (below it there is no impact to speak of)"),
+    # any drop tester (its upper bound below only keeps the numbers finite: a drop that folds the beam is refused at
+    # run time, with the deflection it would cause, reference.limits.check_representable)
     # the stiffest bulk material (diamond) is ~1.05e12 Pa; 1e15 is 1000 times that, room for the scale study's x100
     "beam.youngs_modulus": (0.0, 1e15, "a Young's modulus up to 1e15 Pa (1000 x diamond, the stiffest material)"),
     # the densest material (osmium) is 2.26e4 kg/m^3; 1e7 is 400 times that, room for the scale study's x100
@@ -416,6 +415,17 @@ _BOUNDS = {
     # engineering material's strength (near the theoretical strength of flawless crystals), room for x100 scaling
     "beam.allowable_stress": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
     "beam.elastic_limit": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
+    # sizes: 100 times the scale study's largest replica (a 10 m beam of 0.3 m radius, a 60 m drop, g), far past
+    # any packaged product, and small enough that no power of them a solver takes (L^4, v0^2) overflows a double
+    "beam.length": (0.0, 1e3, "a cantilever up to 1 km long"),
+    "beam.radius": (0.0, 100.0, "a section up to 100 m across"),
+    "beam.outer_radius": (0.0, 100.0, "a section up to 100 m across"),
+    "beam.inner_radius": (0.0, 100.0, "a section up to 100 m across"),
+    "beam.height": (0.0, 100.0, "a section up to 100 m across"),
+    "drop.height": (1e-6, 1e5, "a drop height between 1 um (below it there is no impact to speak of) and 100 km"),
+    "drop.gravity": (0.0, 1e5, "an acceleration of gravity up to 1e5 m/s^2 (10 000 g)"),
+    "cushion.k0": (0.0, 1e15, "a cushion stiffness up to 1e15 N/m (a steel block 1 m across is ~1e11 N/m)"),
+    "cushion.e": (0.0, 1e30, "a cubic coefficient up to 1e30 N/m^3"),
 }
 #: a rectangular strip at most this many times wider than long: wider, it is a plate clamped along a long edge,
 #: whose mass and stiffness grow without bound with the width while the tip mass stays a point (tip-mass ratio ->
