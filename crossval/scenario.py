@@ -410,20 +410,27 @@ _BOUNDS = {
     # the stiffest bulk material (diamond) is ~1.05e12 Pa; 1e15 is 1000 times that, room for the scale study's x100
     "beam.youngs_modulus": (0.0, 1e15, "a Young's modulus up to 1e15 Pa (1000 x diamond, the stiffest material)"),
     # the densest material (osmium) is 2.26e4 kg/m^3; 1e7 is 400 times that, room for the scale study's x100
-    "beam.density": (0.0, 1e7, "a density up to 1e7 kg/m^3 (400 x osmium, the densest material)"),
+    # the lower bound keeps the frequencies (1 / sqrt(rho)) finite; the cushion solve's tests scale a product's
+    # forces by 1e-6 (a 2.7e-3 kg/m^3 beam), so it sits far below any solid (an aerogel is ~1 kg/m^3)
+    "beam.density": (1e-6, 1e7, "a density between 1e-6 kg/m^3 and 1e7 kg/m^3 (400 x osmium, the densest "
+                                "material)"),
     # the strongest engineering materials (carbon fibre, drawn steel wire) reach ~5-7 GPa; 100 GPa exceeds any
     # engineering material's strength (near the theoretical strength of flawless crystals), room for x100 scaling
-    "beam.allowable_stress": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
-    "beam.elastic_limit": (0.0, 1e11, "a stress up to 100 GPa (beyond any engineering material's strength)"),
-    # sizes: 100 times the scale study's largest replica (a 10 m beam of 0.3 m radius, a 60 m drop, g), far past
-    # any packaged product, and small enough that no power of them a solver takes (L^4, v0^2) overflows a double
-    "beam.length": (0.0, 1e3, "a cantilever up to 1 km long"),
+    "beam.allowable_stress": (1e3, 1e11, "a stress between 1 kPa (softer than any solid) and 100 GPa (beyond any "
+                                         "engineering material's strength)"),
+    "beam.elastic_limit": (1e3, 1e11, "a stress between 1 kPa (softer than any solid) and 100 GPa (beyond any "
+                                      "engineering material's strength)"),
+    # sizes: 100 times past the scale study's replicas (a 1 mm .. 10 m beam of 0.03 .. 300 mm radius, a 60 m drop,
+    # g) and any packaged product, and close enough that no power of them a solver takes (L^4, v0^2, 1 / L^2)
+    # over- or underflows a double (the section's sizes from MIN_SECTION_SIZE up: _shape_problems)
+    "beam.length": (1e-6, 1e3, "a cantilever between 1 um and 1 km long"),
     "beam.radius": (0.0, 100.0, "a section up to 100 m across"),
     "beam.outer_radius": (0.0, 100.0, "a section up to 100 m across"),
     "beam.inner_radius": (0.0, 100.0, "a section up to 100 m across"),
     "beam.height": (0.0, 100.0, "a section up to 100 m across"),
     "drop.height": (1e-6, 1e5, "a drop height between 1 um (below it there is no impact to speak of) and 100 km"),
-    "drop.gravity": (0.0, 1e5, "an acceleration of gravity up to 1e5 m/s^2 (10 000 g)"),
+    "drop.gravity": (0.1, 1e5, "an acceleration of gravity between 0.1 m/s^2 (below it a drop has no impact to speak "
+                               "of) and 1e5 m/s^2 (10 000 g)"),
     "cushion.k0": (0.0, 1e15, "a cushion stiffness up to 1e15 N/m (a steel block 1 m across is ~1e11 N/m)"),
     "cushion.e": (0.0, 1e30, "a cubic coefficient up to 1e30 N/m^3"),
 }
@@ -437,6 +444,9 @@ MAX_WIDTH_RATIO = 10.0
 #: still refuses what only a typo gives (1e12 N s/m on a 1 kg product is ~1e8 times critical: the engines fail
 #: or return noise)
 MAX_CUSHION_DAMPING_RATIO = 1e4
+#: the smallest size of a section's dimension [m] (1 um: the scale study's thinnest replica is 30 um); below it
+#: the section's second moment (r^4) underflows toward zero
+MIN_SECTION_SIZE = 1e-6
 #: the dimensions each section needs (> 0)
 _SECTION_KEYS = {"circle": ("radius",), "tube": ("outer_radius", "inner_radius"), "rectangle": ("width", "height")}
 
@@ -501,7 +511,9 @@ def _shape_problems(beam: Mapping[str, Any]) -> list[str]:
     size = {key: beam.get(key, 0.0) for key in _SECTION_KEYS[shape]}
     if any(v is None for v in size.values()):  # a size that could not be read is named with its key
         return []
-    out = [f"beam.{key}: a {shape} section needs beam.{key} > 0 (got {v!r})" for key, v in size.items() if v <= 0]
+    out = [f"beam.{key}: a {shape} section needs beam.{key} > 0 (got {v!r})" if v <= 0 else
+           f"beam.{key}: {v:g} m is below {MIN_SECTION_SIZE:g} m: a {shape} section needs beam.{key} of at least "
+           f"{MIN_SECTION_SIZE:g} m" for key, v in size.items() if v < MIN_SECTION_SIZE]
     # a radius <= 0 is named just above; the order of two positive radii here
     if shape == "tube" and min(size.values()) > 0 and size["inner_radius"] >= size["outer_radius"]:
         out.append(f"beam.inner_radius: must be below beam.outer_radius ({size['inner_radius']:g} >= "

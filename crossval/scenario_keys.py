@@ -26,10 +26,14 @@ _CHOICES = {
     "coupling": model.COUPLING_MODES, "cushion.contact": model.CONTACT_MODES, "cushion.extrapolate": ("none", "linear"),
     "beam.section": model.SECTIONS, "excitation.kind": model.EXCITATION_KINDS,
 }
+_USED = f">= {model.MIN_SECTION_SIZE:g} where the section uses it"
 _LIMITS = {  # what the loader checks beyond a sign and a bound (crossval.scenario.from_dict)
     "beam.damping_ratio": "< 1 (an underdamped first mode)",
-    "beam.width": f"at most {model.MAX_WIDTH_RATIO:g} x the length (wider is a plate)",
-    "beam.inner_radius": "below outer_radius",
+    "beam.radius": _USED,
+    "beam.outer_radius": _USED,
+    "beam.height": _USED,
+    "beam.width": f"{_USED}; at most {model.MAX_WIDTH_RATIO:g} x the length (wider is a plate)",
+    "beam.inner_radius": f"{_USED}; below outer_radius",
     "cushion.damping": f"at most {model.MAX_CUSHION_DAMPING_RATIO:g} x critical, 2 sqrt(k m1) at the law's tangent "
                        "stiffness",
     "cushion.curve": "a CSV of (compression [m], force [N]) rows, increasing; relative to the scenario file",
