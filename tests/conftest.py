@@ -3,6 +3,7 @@ import functools
 import io
 import os
 import subprocess
+import sys
 
 import pytest
 
@@ -63,6 +64,23 @@ def cli(*args: str) -> subprocess.CompletedProcess:
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = main(list(args))
     return subprocess.CompletedProcess(["crossval", *args], code, out.getvalue(), err.getvalue())
+
+
+def check_runs_without(module: str, engine: str, package: str) -> None:
+    """In a child process where ``module`` cannot be imported (the import machinery's own ``None`` entry):
+    ``engine`` says it is not installed and how to install ``package``, its run fails saying so, and fem runs."""
+    code = (f"import sys; sys.modules[{module!r}] = None\n"
+            "from crossval import engines, scenario\n"
+            f"print(*engines.get({engine!r}).availability(), sep=': ')\n"
+            f"print(engines.run_safely({engine!r}, scenario.load('hao_chen_2015')).error)\n"
+            "print(engines.get('fem').run(scenario.load('hao_chen_2015')).peak('root_stress').value > 0)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    availability, error, fem_ran = out.stdout.splitlines()
+    assert availability.startswith(f"False: {package} is not installed")
+    assert availability.endswith(f"pip install {package}")
+    assert "not available" in error and f"pip install {package}" in error
+    assert fem_ran == "True"
 
 
 # every run of the tests is computed afresh (a test checks what the code computes, under whichever BLAS kernel):

@@ -17,8 +17,6 @@ Tolerances and where they come from:
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -33,6 +31,8 @@ from crossval.reference import chain as chain_model  # noqa: E402
 from crossval.reference.common import rayleigh_beta  # noqa: E402
 from crossval.result import COMPARED  # noqa: E402
 from crossval.testing import check_engine  # noqa: E402
+
+from conftest import check_runs_without  # noqa: E402
 
 #: |dart - mujoco| / max|mujoco| per channel at dt = 1e-6 s, links 6 (measured worst of hao_chen_2015 and
 #: damped_drop, rounded up; the two schemes' integration errors, DART's backward-Euler damping of the top modes
@@ -180,14 +180,4 @@ def test_the_exported_model_is_the_skeleton_that_runs(tmp_path, baseline):
 
 def test_without_dartpy_the_engine_says_how_to_install_it_and_the_rest_runs():
     """dartpy made unimportable in a child process (the import machinery's own ``None`` entry)."""
-    code = ("import sys; sys.modules['dartpy'] = None\n"
-            "from crossval import engines, scenario\n"
-            "print(*engines.get('dart').availability(), sep=': ')\n"
-            "print(engines.run_safely('dart', scenario.load('hao_chen_2015')).error)\n"
-            "print(engines.get('fem').run(scenario.load('hao_chen_2015')).peak('root_stress').value > 0)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    availability, error, fem_ran = out.stdout.splitlines()
-    assert availability.startswith("False: dartpy is not installed") and availability.endswith("pip install dartpy")
-    assert "not available" in error and "pip install dartpy" in error
-    assert fem_ran == "True"
+    check_runs_without("dartpy", "dart", "dartpy")

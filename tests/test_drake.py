@@ -14,8 +14,6 @@ Tolerances and where they come from:
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -29,6 +27,8 @@ from crossval.reference import chain as chain_model  # noqa: E402
 from crossval.reference.modes import analytic_frequencies  # noqa: E402
 from crossval.result import COMPARED  # noqa: E402
 from crossval.testing import check_engine  # noqa: E402
+
+from conftest import check_runs_without  # noqa: E402
 
 SAME_SCHEME = 1e-9
 
@@ -93,17 +93,7 @@ def test_an_unstable_discrete_step_is_refused_in_one_line(baseline):
 
 def test_without_drake_the_engines_say_how_to_install_it_and_the_rest_runs():
     """pydrake made unimportable in a child process (the import machinery's own ``None`` entry)."""
-    code = ("import sys; sys.modules['pydrake'] = None\n"
-            "from crossval import engines, scenario\n"
-            "print(*engines.get('drake').availability(), sep=': ')\n"
-            "print(engines.run_safely('drake', scenario.load('hao_chen_2015')).error)\n"
-            "print(engines.get('fem').run(scenario.load('hao_chen_2015')).peak('root_stress').value > 0)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    availability, error, fem_ran = out.stdout.splitlines()
-    assert availability.startswith("False: drake is not installed") and availability.endswith("pip install drake")
-    assert "not available" in error and "pip install drake" in error
-    assert fem_ran == "True"
+    check_runs_without("pydrake", "drake", "drake")
 
 
 def test_the_continuous_plant_says_what_its_integrator_did(baseline):

@@ -23,8 +23,6 @@ Tolerances and where they come from:
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -40,6 +38,8 @@ from crossval.reference import chain as chain_model  # noqa: E402
 from crossval.reference.modes import analytic_frequencies  # noqa: E402
 from crossval.result import COMPARED  # noqa: E402
 from crossval.testing import check_engine  # noqa: E402
+
+from conftest import check_runs_without  # noqa: E402
 
 SAME_SCHEME = 1e-9
 #: damped_drop at 6 links, pybullet against mujoco at the same step: twice the measured (module docstring)
@@ -168,14 +168,4 @@ def test_an_unstable_step_is_refused_in_one_line(baseline):
 
 def test_without_pybullet_the_engine_says_how_to_install_it_and_the_rest_runs():
     """pybullet made unimportable in a child process (the import machinery's own ``None`` entry)."""
-    code = ("import sys; sys.modules['pybullet'] = None\n"
-            "from crossval import engines, scenario\n"
-            "print(*engines.get('pybullet').availability(), sep=': ')\n"
-            "print(engines.run_safely('pybullet', scenario.load('hao_chen_2015')).error)\n"
-            "print(engines.get('fem').run(scenario.load('hao_chen_2015')).peak('root_stress').value > 0)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    availability, error, fem_ran = out.stdout.splitlines()
-    assert availability.startswith("False: pybullet is not installed") and availability.endswith("pip install pybullet")
-    assert "not available" in error and "pip install pybullet" in error
-    assert fem_ran == "True"
+    check_runs_without("pybullet", "pybullet", "pybullet")
